@@ -1,0 +1,160 @@
+"""Run configuration: one TOML file names every plugin of a run and its options.
+
+Example (``configs/reach_umi_gripper.toml``)::
+
+    [run]
+    episodes = 3
+    seed = 0
+    output_dir = "runs/reach_umi_gripper"
+
+    [embodiment]
+    name = "umi_gripper"
+
+    [odometry]
+    name = "sim"
+
+    [policy]
+    name = "replay"
+    options = { path = "configs/trajectories/reach_square.npz" }
+
+    [task]
+    name = "reach"
+
+``[controller]`` may be left out: the embodiment's default controller is used. Validation
+happens in two stages, both before anything runs: the file's structure (:func:`load_config`),
+then the plugin names, their options and the pairing of capabilities (:func:`resolve`).
+Relative paths in options are relative to the current directory.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from core.errors import CompatibilityError, ConfigError, UnknownPluginError
+from core.registry import BuildContext, PluginEntry, Registry
+
+
+class PluginChoice(BaseModel):
+    """A plugin by name, with its options (validated by the plugin's own model)."""
+
+    model_config = ConfigDict(extra="forbid")
+    name: str
+    options: dict[str, Any] = Field(default_factory=dict)
+
+
+class RunSection(BaseModel):
+    """How many episodes, which seeds, where outputs go."""
+
+    model_config = ConfigDict(extra="forbid")
+    episodes: int = Field(1, ge=1, description="number of episodes")
+    seed: int = Field(0, description="seed of episode 0; episode k uses seed + k")
+    output_dir: Path = Field(Path("runs/latest"), description="episode logs (MCAP) and summaries go here")
+    log_mcap: bool = Field(True, description="write one MCAP log per episode")
+    log_images: bool = Field(True, description="put camera frames into the MCAP log")
+    episode_length_s: float | None = Field(None, gt=0, description="override the task's episode length [s]")
+    smoothing_window_s: float = Field(0.1, ge=0, description="trajectory merge cross-fade [s] (push: 0.3)")
+
+
+class RunConfig(BaseModel):
+    """A whole run. ``controller`` defaults to the embodiment's default controller."""
+
+    model_config = ConfigDict(extra="forbid")
+    run: RunSection = Field(default_factory=RunSection)
+    embodiment: PluginChoice
+    controller: PluginChoice | None = None
+    odometry: PluginChoice = Field(default_factory=lambda: PluginChoice(name="sim"))
+    policy: PluginChoice
+    task: PluginChoice
+
+
+def _format_validation(exc: ValidationError, source: str) -> str:
+    lines = [f"{source}: invalid run config:"]
+    for err in exc.errors():
+        loc = ".".join(str(p) for p in err["loc"])
+        hint = ""
+        if err["type"] == "extra_forbidden":
+            hint = " (unknown field: check its spelling; valid sections are run, embodiment, controller, odometry, policy, task)"
+        elif err["type"] == "missing":
+            hint = " (required: add it to the file)"
+        lines.append(f"  [{loc}] {err['msg']}{hint}")
+    return "\n".join(lines)
+
+
+def parse_config(data: dict[str, Any], source: str = "<config>") -> RunConfig:
+    """Validate a parsed TOML table."""
+    try:
+        return RunConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(_format_validation(exc, source)) from None
+
+
+def load_config(path: str | Path) -> RunConfig:
+    """Read and validate a run config file."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"config file {path} does not exist; pass the path of a .toml run config (see configs/)")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: malformed TOML: {exc}; fix the syntax at that line") from None
+    return parse_config(data, str(path))
+
+
+@dataclass(frozen=True)
+class ResolvedPlugin:
+    entry: PluginEntry
+    options: BaseModel
+
+    def build(self, context: BuildContext) -> Any:
+        return self.entry.resolve_factory()(self.options, context)
+
+
+@dataclass(frozen=True)
+class ResolvedRun:
+    """Every plugin of a run found, its options validated and the pairing checked."""
+
+    config: RunConfig
+    embodiment: ResolvedPlugin
+    controller: ResolvedPlugin
+    odometry: ResolvedPlugin
+    policy: ResolvedPlugin
+    task: ResolvedPlugin
+
+
+def _lookup(registry: Registry, kind: str, choice: PluginChoice, source: str) -> ResolvedPlugin:
+    try:
+        entry = registry.get(kind, choice.name)
+    except UnknownPluginError as exc:
+        raise ConfigError(f"{source}: {exc}") from None
+    return ResolvedPlugin(entry, entry.parse_options(choice.options, where=f"{source}: "))
+
+
+def resolve(config: RunConfig, registry: Registry, source: str = "<config>") -> ResolvedRun:
+    """Find every plugin, validate options, check capabilities. Nothing is simulated yet."""
+    embodiment = _lookup(registry, "embodiments", config.embodiment, source)
+    if config.controller is None:
+        instance = embodiment.build(BuildContext())
+        controller_choice = PluginChoice(name=instance.default_controller)
+    else:
+        controller_choice = config.controller
+    controller = _lookup(registry, "controllers", controller_choice, source)
+    odometry = _lookup(registry, "odometry", config.odometry, source)
+    policy = _lookup(registry, "policies", config.policy, source)
+    task = _lookup(registry, "tasks", config.task, source)
+    provided = embodiment.entry.capabilities
+    for needer in (task, controller):
+        missing = needer.entry.requires - provided
+        if missing:
+            names = ", ".join(sorted(c.value for c in missing))
+            raise CompatibilityError(
+                f"{source}: {needer.entry.kind[:-1]} {needer.entry.name!r} requires {names}, which embodiment "
+                f"{embodiment.entry.name!r} does not provide (it provides: "
+                f"{', '.join(sorted(c.value for c in provided)) or 'nothing'}); "
+                "choose an embodiment that has it, e.g. one listed by `mobilize plugins list`"
+            )
+    return ResolvedRun(config, embodiment, controller, odometry, policy, task)

@@ -1,0 +1,42 @@
+"""The ``TrajectoryPolicy`` interface: observations in, a TCP trajectory out.
+
+Invariants (checked by :mod:`core.testing.policy`):
+
+* ``rate_hz`` (1-12 Hz) is how often the runtime calls ``predict``.
+* ``observation_spec`` says which cameras (and image size) and whether privileged task state
+  is needed; the runtime only renders what is asked for.
+* ``predict(obs)`` returns a :class:`~core.trajectory.Trajectory` with timestamps on the run's
+  clock, starting no earlier than ``obs.t``, either in the ``"task"`` frame or in the
+  ``"tcp"`` frame (relative to the TCP pose ``obs.T_task_tcp`` at ``obs.t``), with gripper
+  widths in metres.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+from core.trajectory import Trajectory
+from core.values import Observation
+
+
+@dataclass(frozen=True)
+class ObservationSpec:
+    """What a policy needs: ``cameras`` name -> (height, width) px; ``privileged`` state."""
+
+    cameras: dict[str, tuple[int, int]] = field(default_factory=dict)
+    privileged: bool = False
+
+
+class TrajectoryPolicy(ABC):
+    """Predicts TCP trajectories. See the module docstring."""
+
+    rate_hz: float = 5.0
+    observation_spec: ObservationSpec = ObservationSpec()
+
+    def reset(self, seed: int) -> None:
+        """Start a new episode (scripted experts clear their plan, diffusion models reseed)."""
+
+    @abstractmethod
+    def predict(self, obs: Observation) -> Trajectory:
+        """A trajectory starting at or after ``obs.t``."""

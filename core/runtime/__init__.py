@@ -1,0 +1,1 @@
+"""The runtime: the episode loop, its metrics and its logs."""

@@ -1,0 +1,220 @@
+"""The episode loop: one clock drives physics, controller and policy (facts §2).
+
+Per physics tick (200 Hz):
+
+1. ground truth ``T_task_base`` goes to the odometry source (simulated sources use it);
+2. when the policy is due (its ``rate_hz``), an :class:`~core.values.Observation` is assembled
+   (TCP from odometry + kinematics, gripper width, the cameras the policy asked for,
+   privileged state for scripted experts) and ``predict`` is called; the trajectory becomes
+   available ``policy_latency_s`` later (simulated inference time), is put into the task
+   frame and merged into the :class:`~core.trajectory.TrajectoryBuffer`;
+3. when the controller is due (its ``rate_hz``), odometry is read, the buffer is sampled at the
+   controller's preview offsets, the :class:`~core.runtime.safety.SafetyLayer` checks the
+   inputs, and the command goes to the embodiment's actuator (which applies its own delay);
+4. the actuator writes ``data.ctrl`` and MuJoCo steps.
+
+The MCAP log is closed in a ``finally``: an exception or Ctrl-C leaves a valid file.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from core import geometry as geo
+from core.clock import SimClock, Schedule
+from core.interfaces import Controller, Embodiment, OdometrySource, Task, TrajectoryPolicy
+from core.runtime.mcap_log import EpisodeLog
+from core.runtime.metrics import EpisodeResult, TrackingMetrics
+from core.runtime.safety import SafetyConfig, SafetyLayer
+from core.sim.cameras import CameraRig
+from core.sim.scene import compile_scene
+from core.trajectory import Trajectory, TrajectoryBuffer
+from core.values import CameraFrame, Observation
+
+#: a camera frame is logged at most this often [s] (the policy may render more often)
+LOG_IMAGE_PERIOD_S = 0.2
+
+
+@dataclass
+class EpisodeSettings:
+    """Per-episode knobs. Times in seconds."""
+
+    seed: int = 0
+    episode_length_s: float | None = None
+    smoothing_window_s: float = 0.1
+    policy_latency_s: float = 0.0
+    log_path: Path | None = None
+    log_images: bool = True
+    safety: SafetyConfig | None = None
+
+
+@dataclass
+class EpisodeParts:
+    """The plugin instances an episode runs with (fresh ones per episode)."""
+
+    embodiment: Embodiment
+    controller: Controller
+    odometry: OdometrySource
+    policy: TrajectoryPolicy
+    task: Task
+
+
+class Episode:
+    """One seeded episode in MuJoCo. ``run()`` returns an :class:`EpisodeResult`."""
+
+    def __init__(self, parts: EpisodeParts, settings: EpisodeSettings) -> None:
+        self.parts = parts
+        self.settings = settings
+        self.model, self.data = compile_scene(parts.task, parts.embodiment)
+        self.actuator = parts.embodiment.make_actuator(self.model, self.data)
+        self.clock = SimClock(self.model.opt.timestep)
+        self.buffer = TrajectoryBuffer(settings.smoothing_window_s)
+        self.metrics = TrackingMetrics()
+        self.safety = SafetyLayer(settings.safety or SafetyConfig(), parts.embodiment)
+        self.T_task_world = geo.invert_transform(parts.task.T_world_task)
+        self.cameras = CameraRig(self.model, parts.policy.observation_spec.cameras)
+        self._pending: deque[tuple[float, Trajectory]] = deque()
+        self.events: list[tuple[float, str, str]] = []
+        #: called after every physics step with the episode (fault injection, probes)
+        self.step_hooks: list[Callable[[Episode], None]] = []
+
+    # --- helpers ------------------------------------------------------------------------
+
+    def true_T_task_base(self) -> np.ndarray:
+        return self.T_task_world @ self.actuator.T_world_base()
+
+    def true_T_task_tcp(self) -> np.ndarray:
+        return self.T_task_world @ self.actuator.T_world_tcp()
+
+    def record(self, t: float, kind: str, reason: str, log: EpisodeLog | None) -> None:
+        self.events.append((t, kind, reason))
+        if log is not None:
+            log.event(t, kind, reason=reason)
+
+    # --- the loop -----------------------------------------------------------------------
+
+    def reset(self) -> None:
+        p = self.parts
+        rng = np.random.default_rng(self.settings.seed)
+        mujoco.mj_resetData(self.model, self.data)
+        q0 = p.embodiment.default_joint_positions()
+        width0 = p.embodiment.gripper_range[1]
+        self.actuator.set_joint_positions(q0, width0)
+        p.task.reset(self.model, self.data, rng)
+        mujoco.mj_forward(self.model, self.data)
+        self.actuator.reset(q0, width0)
+        self.clock.reset()
+        p.odometry.reset(0.0, self.true_T_task_base(), rng)
+        p.controller.reset(self.actuator.read_state(0.0))
+        p.policy.reset(self.settings.seed)
+        self.buffer.reset()
+        self.safety.reset()
+
+    def observation(self, t: float, state, odometry) -> Observation:
+        T_task_tcp = odometry.T_task_base @ state.T_base_tcp
+        images = {
+            name: CameraFrame(t, name, rgb) for name, rgb in self.cameras.render(self.data).items()
+        }
+        privileged = {}
+        if self.parts.policy.observation_spec.privileged:
+            privileged = self.parts.task.privileged_state(self.model, self.data)
+            privileged["T_task_base"] = self.true_T_task_base()
+        return Observation(t, T_task_tcp, state.gripper_width, images, privileged)
+
+    def run(self) -> EpisodeResult:
+        p, s = self.parts, self.settings
+        wall0 = time.perf_counter()
+        self.reset()
+        length = s.episode_length_s or p.task.episode_length_s
+        n_ticks = int(round(length / self.clock.dt))
+        policy_schedule = Schedule(p.policy.rate_hz)
+        control_schedule = Schedule(p.controller.rate_hz)
+        log = EpisodeLog(s.log_path, p.embodiment.joint_names, s.log_images) if s.log_path else None
+        termination = "time_limit"
+        last_image_log = -np.inf
+        try:
+            for _ in range(n_ticks):
+                t = self.clock.now
+                p.odometry.observe(t, self.true_T_task_base())
+                state = None
+                if policy_schedule.due(t):
+                    state = self.actuator.read_state(t)
+                    reading = p.odometry.read(t)
+                    if reading.valid:
+                        obs = self.observation(t, state, reading)
+                        traj = p.policy.predict(obs)
+                        if traj.frame == "tcp":
+                            traj = traj.in_frame(obs.T_task_tcp, "task")
+                        self._pending.append((t + s.policy_latency_s, traj))
+                        if log is not None and t - last_image_log >= LOG_IMAGE_PERIOD_S:
+                            last_image_log = t
+                            for frame in obs.images.values():
+                                log.image(t, frame.name, frame.rgb)
+                while self._pending and self._pending[0][0] <= t + 1e-9:
+                    _, traj = self._pending.popleft()
+                    merged = self.buffer.merge(traj, t)
+                    if log is not None:
+                        log.trajectory(t, merged.transforms())
+                if control_schedule.due(t):
+                    state = state or self.actuator.read_state(t)
+                    reading = p.odometry.read(t)
+                    preview = self.buffer.preview(t, p.controller.preview_offsets)
+                    decision = self.safety.check(state, reading, preview)
+                    if decision.intervention:
+                        self.record(t, "safety", decision.reason, log)
+                    if decision.hold:
+                        command = self.safety.hold_command(state)
+                    else:
+                        command = self.safety.limit(p.controller.step(state, reading, preview), state)
+                    self.actuator.set_command(command)
+                    if preview is not None:
+                        T_target = self.buffer.current.sample_transforms(t)[0]
+                        self.metrics.add(self.true_T_task_tcp(), T_target)
+                        if log is not None:
+                            log.target(t, T_target)
+                    if log is not None:
+                        log.tcp(t, self.true_T_task_tcp())
+                        log.joints(t, state.q, state.qd, state.tau)
+                        log.odometry(t, reading.stamp, reading.T_task_base, reading.valid)
+                self.actuator.apply()
+                mujoco.mj_step(self.model, self.data)
+                self.clock.advance()
+                for hook in self.step_hooks:
+                    hook(self)
+                if not np.all(np.isfinite(self.data.qpos)):
+                    termination = "simulation_diverged"
+                    self.record(self.clock.now, "termination", termination, log)
+                    break
+                failure = p.task.failure(self.model, self.data)
+                if failure:
+                    termination = failure
+                    self.record(self.clock.now, "termination", failure, log)
+                    break
+            success = termination == "time_limit" and bool(p.task.success(self.model, self.data))
+            result = EpisodeResult(
+                seed=s.seed,
+                success=success,
+                survived=termination == "time_limit",
+                duration_s=self.clock.now,
+                position_error=self.metrics.mean_position_error,
+                orientation_error=self.metrics.mean_orientation_error,
+                wall_time_s=time.perf_counter() - wall0,
+                log_path=str(s.log_path) if s.log_path else None,
+                events=list(self.events),
+                termination=termination,
+            )
+            if log is not None:
+                log.event(self.clock.now, "result", success=success, termination=termination,
+                          position_error=result.position_error, orientation_error=result.orientation_error)
+            return result
+        finally:
+            if log is not None:
+                log.close()
+            self.cameras.close()

@@ -1,0 +1,78 @@
+"""Tracking metrics with the paper's definitions (facts §5).
+
+* position error: mean over the episode of ``|p_tcp - p_target(t)|`` [m];
+* orientation error: mean geodesic angle ``arccos((tr(R_tcp R_target^T) - 1) / 2)`` [rad];
+* survival: the episode ended by its time limit, not by a forbidden contact or a fall.
+
+Samples are taken at every controller step once a target exists.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from core import geometry as geo
+
+
+@dataclass
+class TrackingMetrics:
+    """Accumulates per-step tracking errors."""
+
+    position_errors: list[float] = field(default_factory=list)
+    orientation_errors: list[float] = field(default_factory=list)
+
+    def add(self, T_task_tcp: np.ndarray, T_task_target: np.ndarray) -> tuple[float, float]:
+        dp = float(np.linalg.norm(T_task_tcp[:3, 3] - T_task_target[:3, 3]))
+        da = float(geo.geodesic_angle(T_task_tcp[:3, :3], T_task_target[:3, :3]))
+        self.position_errors.append(dp)
+        self.orientation_errors.append(da)
+        return dp, da
+
+    @property
+    def mean_position_error(self) -> float:
+        return float(np.mean(self.position_errors)) if self.position_errors else float("nan")
+
+    @property
+    def mean_orientation_error(self) -> float:
+        return float(np.mean(self.orientation_errors)) if self.orientation_errors else float("nan")
+
+
+@dataclass
+class EpisodeResult:
+    """What one episode produced. Errors in m and rad; ``events`` are (t, kind, reason)."""
+
+    seed: int
+    success: bool
+    survived: bool
+    duration_s: float
+    position_error: float
+    orientation_error: float
+    wall_time_s: float
+    log_path: str | None = None
+    events: list[tuple[float, str, str]] = field(default_factory=list)
+    termination: str = "time_limit"
+
+
+@dataclass
+class RunSummary:
+    """Aggregate over episodes."""
+
+    results: list[EpisodeResult]
+
+    @property
+    def success_rate(self) -> float:
+        return float(np.mean([r.success for r in self.results])) if self.results else float("nan")
+
+    @property
+    def survival_rate(self) -> float:
+        return float(np.mean([r.survived for r in self.results])) if self.results else float("nan")
+
+    @property
+    def position_error(self) -> float:
+        return float(np.nanmean([r.position_error for r in self.results]))
+
+    @property
+    def orientation_error(self) -> float:
+        return float(np.nanmean([r.orientation_error for r in self.results]))

@@ -1,0 +1,59 @@
+"""Run a resolved config: build fresh plugins per episode, run them, summarise.
+
+Episode ``k`` uses seed ``run.seed + k`` and writes ``<output_dir>/episode_<k>.mcap``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from core.config import ResolvedRun
+from core.registry import BuildContext
+from core.runtime.episode import Episode, EpisodeParts, EpisodeSettings
+from core.runtime.metrics import EpisodeResult, RunSummary
+
+
+def build_parts(resolved: ResolvedRun, seed: int, run_dir: Path | None = None) -> EpisodeParts:
+    """Fresh plugin instances for one episode."""
+    task_name = resolved.task.entry.name
+    embodiment = resolved.embodiment.build(BuildContext(task_name=task_name, seed=seed, run_dir=run_dir))
+    context = BuildContext(embodiment=embodiment, task_name=task_name, seed=seed, run_dir=run_dir)
+    return EpisodeParts(
+        embodiment=embodiment,
+        controller=resolved.controller.build(context),
+        odometry=resolved.odometry.build(context),
+        policy=resolved.policy.build(context),
+        task=resolved.task.build(context),
+    )
+
+
+def run_episodes(
+    resolved: ResolvedRun,
+    episodes: int | None = None,
+    on_episode: Callable[[int, EpisodeResult], None] | None = None,
+    output_dir: Path | None = None,
+) -> RunSummary:
+    """Run the config's episodes (or ``episodes``) and return the summary."""
+    cfg = resolved.config.run
+    out = Path(output_dir or cfg.output_dir)
+    n = episodes or cfg.episodes
+    results = []
+    for k in range(n):
+        seed = cfg.seed + k
+        parts = build_parts(resolved, seed, out)
+        settings = EpisodeSettings(
+            seed=seed,
+            episode_length_s=cfg.episode_length_s,
+            smoothing_window_s=cfg.smoothing_window_s,
+            log_path=out / f"episode_{k:03d}.mcap" if cfg.log_mcap else None,
+            log_images=cfg.log_images,
+        )
+        try:
+            result = Episode(parts, settings).run()
+        finally:
+            parts.odometry.close()
+        results.append(result)
+        if on_episode is not None:
+            on_episode(k, result)
+    return RunSummary(results)

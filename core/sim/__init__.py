@@ -1,0 +1,1 @@
+"""MuJoCo helpers shared by every embodiment and task: scene composition, actuation, cameras."""

@@ -1,0 +1,1 @@
+"""Built-in embodiment plugins, one folder each."""

@@ -1,0 +1,1 @@
+"""Built-in odometry source plugins, one folder each: ``sim``, ``arkit``, ``mocap``."""

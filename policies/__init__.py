@@ -1,0 +1,1 @@
+"""Built-in trajectory-policy plugins, one folder each."""

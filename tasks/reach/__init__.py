@@ -1,0 +1,14 @@
+"""The ``reach`` task: follow target poses from a file."""
+
+from core.hookspecs import hookimpl
+from tasks.reach.config import ReachOptions
+
+
+@hookimpl
+def register_tasks(register):
+    register(
+        name="reach",
+        factory="tasks.reach.task:ReachTask",
+        options=ReachOptions,
+        summary="follow the target poses of a trajectory file; success = the goal is reached",
+    )
