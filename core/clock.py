@@ -11,15 +11,21 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from core.errors import ConfigError
+
 _TOL = 1e-9
 
 
 @dataclass
 class SimClock:
-    """Simulated time ``now = ticks * dt`` [s]."""
+    """Simulated time ``now = ticks * dt`` [s]; ``dt`` is the physics step [s] (facts: 0.005)."""
 
     dt: float = 0.005
     ticks: int = 0
+
+    def __post_init__(self) -> None:
+        if not self.dt > 0:
+            raise ConfigError(f"a clock needs a positive step dt in s, got {self.dt}; set dt > 0")
 
     @property
     def now(self) -> float:
@@ -43,7 +49,7 @@ class Schedule:
 
     def __post_init__(self) -> None:
         if not self.rate_hz > 0:
-            raise ValueError(f"a schedule needs a positive rate in Hz, got {self.rate_hz}")
+            raise ConfigError(f"a schedule needs a positive rate in Hz, got {self.rate_hz}; set rate_hz > 0")
         self.period = 1.0 / self.rate_hz
 
     def reset(self, start: float = 0.0) -> None:
@@ -51,6 +57,12 @@ class Schedule:
         self.count = 0
 
     def due(self, now: float) -> bool:
+        """True (and counted) when ``now`` [s] is at or past the next due time.
+
+        Due times advance by exactly one period, so the mean rate is kept; when the caller fell
+        behind by more than a period, the missed firings are skipped (one firing, then the
+        next one a full period after ``now``), never replayed in a burst.
+        """
         if now + _TOL >= self.next_due:
             self.count += 1
             self.next_due = self.next_due + self.period

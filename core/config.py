@@ -15,10 +15,11 @@ Example (``configs/reach_umi_gripper.toml``)::
 
     [policy]
     name = "replay"
-    options = { path = "configs/trajectories/reach_square.npz" }
+    options = { path = "tasks/reach/assets/reach_square.npz" }
 
     [task]
     name = "reach"
+    options = { targets = "tasks/reach/assets/reach_square.npz" }
 
 ``[controller]`` may be left out: the embodiment's default controller is used. Validation
 happens in two stages, both before anything runs: the file's structure (:func:`load_config`),

@@ -266,9 +266,14 @@ def geodesic_angle(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
 
 
 def quat_angle(q_a: np.ndarray, q_b: np.ndarray) -> np.ndarray:
-    """Angle [rad] between two unit quaternions' rotations (numerically stable near 0)."""
-    d = np.abs(np.sum(quat_normalize(q_a) * quat_normalize(q_b), axis=-1))
-    return 2.0 * np.arccos(np.clip(d, -1.0, 1.0))
+    """Angle [rad] in ``[0, pi]`` between two quaternions' rotations (``q`` and ``-q`` are equal).
+
+    Computed as ``2 atan2(|v|, |w|)`` of the relative quaternion ``conj(q_a) * q_b = (w, v)``,
+    which stays accurate near 0 and near pi (``2 arccos(|q_a . q_b|)`` loses every angle below
+    about 1e-8 rad to rounding).
+    """
+    r = quat_multiply(quat_conjugate(quat_normalize(q_a)), quat_normalize(q_b))
+    return 2.0 * np.arctan2(np.linalg.norm(r[..., 1:], axis=-1), np.abs(r[..., 0]))
 
 
 def yaw_rotation(yaw: float) -> np.ndarray:

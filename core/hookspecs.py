@@ -10,6 +10,7 @@ Each hook receives ``register``, a callback that validates and records one entry
         summary="UR5e arm with a UMI-geometry gripper",
         capabilities=frozenset({Capability.FIXED_BASE, ...}),  # what it provides
         requires=frozenset({...}),                    # what it needs from the embodiment
+        example_options={...},                        # how the contract suite builds it
     )
 
 Every factory is called as ``factory(options, context)`` with the validated options instance

@@ -70,6 +70,8 @@ class PluginEntry:
     summary: str = ""
     capabilities: frozenset[Capability] = frozenset()
     requires: frozenset[Capability] = frozenset()
+    #: options the contract suite builds the plugin with (required options, loopback ports)
+    example_options: dict[str, Any] = field(default_factory=dict)
 
     def resolve_factory(self) -> Callable[..., Any]:
         """Import the factory (``"module:attr"``) or return the callable."""
@@ -189,6 +191,7 @@ class Registry:
             summary: str = "",
             capabilities: frozenset[Capability] = frozenset(),
             requires: frozenset[Capability] = frozenset(),
+            example_options: dict[str, Any] | None = None,
         ) -> None:
             if not isinstance(name, str) or not name.isidentifier():
                 raise PluginError(f"{origin}: {kind} name {name!r} must be a Python identifier")
@@ -209,6 +212,7 @@ class Registry:
                 kind=kind, name=name, factory=factory, options=options, origin=origin, summary=summary,
                 capabilities=frozenset(Capability(c) for c in capabilities),
                 requires=frozenset(Capability(c) for c in requires),
+                example_options=dict(example_options or {}),
             )
 
         return register

@@ -24,6 +24,9 @@ from core.values import PreviewTargets
 #: Largest deviation of a quaternion norm from 1 that is silently renormalised.
 UNIT_QUAT_TOLERANCE = 1e-3
 
+#: Merge knots closer than this [s] to the previous knot are dropped (round-off duplicates).
+_KNOT_EPS = 1e-9
+
 
 @dataclass(frozen=True)
 class Trajectory:
@@ -157,9 +160,17 @@ class TrajectoryBuffer:
     ``merge(new, now)`` keeps the current target at ``now`` as the one past sample, drops the
     new prediction's waypoints at or before ``now`` (they are in the past: the old trajectory
     already decided them), and cross-fades from the old to the new trajectory over
-    ``smoothing_window`` seconds (linear weight for positions and widths, slerp for rotations,
-    so the blend stays a unit quaternion). With an empty buffer the new trajectory is taken
-    as is.
+    ``smoothing_window`` seconds ``w``: at time ``t`` the weight of the new trajectory is
+    ``alpha = (t - now) / w`` clipped to [0, 1] (linear blend for positions and widths, slerp
+    for rotations, so the blend stays a unit quaternion). With an empty buffer the new
+    trajectory is taken as is.
+
+    The merged waypoints (knots) are ``now``, every waypoint of the old and of the new
+    trajectory inside ``(now, now + w)``, ``now + w`` itself, and the new waypoints after it.
+    The blend is exact at the knots and interpolated between them; from ``now + w`` on the
+    merged trajectory samples exactly like the new one (its knot at ``now + w`` lies on the new
+    trajectory, so a sparse new trajectory is not smeared out to its first future waypoint).
+    With ``w = 0`` the knots are ``now`` and the new waypoints after it.
     """
 
     def __init__(self, smoothing_window: float = 0.1) -> None:
@@ -186,15 +197,23 @@ class TrajectoryBuffer:
         if future is None:  # nothing new lies ahead: keep what we have
             return old
         p_now, q_now, g_now = old.sample(now)
-        times = future.times
-        p_old, q_old, g_old = old.sample(times)
-        if self.smoothing_window > 0.0:
-            alpha = np.clip((times - now) / self.smoothing_window, 0.0, 1.0)
+        w = self.smoothing_window
+        end = now + w
+        if w > 0.0:
+            inside = [ts[(ts > now) & (ts < end)] for ts in (old.times, future.times)]
+            times = np.concatenate([*inside, [end], future.times[future.times > end]])
         else:
-            alpha = np.ones_like(times)
-        p = p_old + alpha[:, None] * (future.positions - p_old)
-        q = geo.quat_slerp(q_old, future.quats, alpha)
-        g = g_old + alpha * (future.gripper - g_old)
+            times = future.times
+        times = np.unique(times)
+        # drop knots closer than _KNOT_EPS to the previous one (float round-off of now + w)
+        gaps = np.diff(np.concatenate([[now], times]))
+        times = times[gaps > _KNOT_EPS]
+        p_old, q_old, g_old = old.sample(times)
+        p_new, q_new, g_new = new.sample(times)
+        alpha = np.clip((times - now) / w, 0.0, 1.0) if w > 0.0 else np.ones_like(times)
+        p = p_old + alpha[:, None] * (p_new - p_old)
+        q = geo.quat_slerp(q_old, q_new, alpha)
+        g = g_old + alpha * (g_new - g_old)
         merged = Trajectory(
             np.concatenate([[now], times]),
             np.concatenate([p_now[None], p]),

@@ -1,11 +1,15 @@
 """Trajectory files: ``.npz`` with arrays ``times`` (N,) [s], ``positions`` (N, 3) [m],
 ``quats`` (N, 4) wxyz, ``gripper`` (N,) [m] and a 0-d string ``frame``.
 
-Loaded with ``allow_pickle=False``: a file can never execute code.
+Loaded with ``allow_pickle=False``: a file can never execute code. The file is written to
+exactly the path given (whatever its suffix); every way a file can be unreadable (missing,
+empty, not a zip, a bare ``.npy``, pickled object arrays, missing arrays) raises
+:class:`~core.errors.TrajectoryError` naming the file and the problem.
 """
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -17,25 +21,44 @@ FIELDS = ("times", "positions", "quats", "gripper")
 
 
 def save_trajectory(path: str | Path, trajectory: Trajectory) -> None:
+    """Write ``trajectory`` to ``path`` (an uncompressed ``.npz`` archive, no pickled data)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(path, **{k: getattr(trajectory, k) for k in FIELDS}, frame=np.array(trajectory.frame))
+    # through a file object: np.savez would append ".npz" to any other suffix
+    with path.open("wb") as f:
+        np.savez(f, **{k: getattr(trajectory, k) for k in FIELDS}, frame=np.array(trajectory.frame))
 
 
 def load_trajectory(path: str | Path) -> Trajectory:
+    """Read a trajectory written by :func:`save_trajectory` (never unpickles anything)."""
     path = Path(path)
     if not path.is_file():
         raise TrajectoryError(f"trajectory file {path} does not exist")
     try:
-        with np.load(path, allow_pickle=False) as data:
+        loaded = np.load(path, allow_pickle=False)
+        if not isinstance(loaded, np.lib.npyio.NpzFile):
+            raise TrajectoryError(
+                f"{path}: is a single .npy array, not a .npz archive with {', '.join(FIELDS)} (+ frame)"
+            )
+        with loaded as data:
             missing = [k for k in FIELDS if k not in data]
             if missing:
                 raise TrajectoryError(
                     f"{path}: missing arrays {missing}; a trajectory file has {', '.join(FIELDS)} (+ frame)"
                 )
-            frame = str(data["frame"]) if "frame" in data else "task"
+            frame = "task"
+            if "frame" in data:
+                frame_arr = data["frame"]
+                if frame_arr.ndim != 0 or frame_arr.dtype.kind != "U":
+                    raise TrajectoryError(
+                        f"{path}: 'frame' must be a 0-d string array, got dtype {frame_arr.dtype} "
+                        f"shape {frame_arr.shape}"
+                    )
+                frame = str(frame_arr)
             arrays = {k: data[k] for k in FIELDS}
-    except (ValueError, OSError) as exc:
+    except TrajectoryError:
+        raise
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
         raise TrajectoryError(f"{path}: not a readable .npz trajectory file ({exc})") from None
     try:
         return Trajectory(**arrays, frame=frame)

@@ -39,6 +39,15 @@ with warnings.catch_warnings():
 from core import geometry as geo
 
 JPEG_QUALITY = 85
+EVENT_SCHEMA = foxglove.Schema(
+    name="mobilize.Event",
+    encoding="jsonschema",
+    data=json.dumps({
+        "type": "object",
+        "properties": {"t": {"type": "number", "description": "run clock [s]"}, "kind": {"type": "string"}},
+        "required": ["t", "kind"],
+    }).encode(),
+)
 
 
 def _stamp(t: float) -> fm.Timestamp:
@@ -73,7 +82,9 @@ class EpisodeLog:
         self._trajectory = PosesInFrameChannel("/target_trajectory", context=self._ctx)
         self._joints = JointStatesChannel("/joints", context=self._ctx)
         self._odometry = PoseInFrameChannel("/odometry", context=self._ctx)
-        self._events = foxglove.Channel("/events", message_encoding="json", context=self._ctx)
+        self._events = foxglove.Channel(
+            "/events", schema=EVENT_SCHEMA, message_encoding="json", context=self._ctx
+        )
         self._cameras: dict[str, Any] = {}
         self._closed = False
 

@@ -33,8 +33,12 @@ def run_episodes(
     episodes: int | None = None,
     on_episode: Callable[[int, EpisodeResult], None] | None = None,
     output_dir: Path | None = None,
+    video: Path | None = None,
 ) -> RunSummary:
-    """Run the config's episodes (or ``episodes``) and return the summary."""
+    """Run the config's episodes (or ``episodes``) and return the summary.
+
+    With ``video``, episode 0 is also recorded to that MP4 file from the scene camera.
+    """
     cfg = resolved.config.run
     out = Path(output_dir or cfg.output_dir)
     n = episodes or cfg.episodes
@@ -49,10 +53,19 @@ def run_episodes(
             log_path=out / f"episode_{k:03d}.mcap" if cfg.log_mcap else None,
             log_images=cfg.log_images,
         )
+        episode = Episode(parts, settings)
+        recorder = None
+        if video is not None and k == 0:
+            from core.runtime.video import VideoRecorder
+
+            recorder = VideoRecorder(video, episode.model)
+            episode.step_hooks.append(recorder)
         try:
-            result = Episode(parts, settings).run()
+            result = episode.run()
         finally:
             parts.odometry.close()
+            if recorder is not None:
+                recorder.close()
         results.append(result)
         if on_episode is not None:
             on_episode(k, result)

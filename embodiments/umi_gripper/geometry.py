@@ -1,13 +1,6 @@
 """The UMI gripper geometry, shared by every embodiment that carries it.
 
-Frames (facts: UMI convention):
-
-* **TCP**: x right, y down, z forward along the fingers; origin between the finger tips.
-* **camera optical frame**: the GoPro lens, axes parallel to the TCP's; the TCP lies at
-  ``(0, 0.086, 0.21965)`` m in it (0.086 m lens to gripper centre along +y;
-  0.01465 m lens to mount screw + 0.205 m screw to finger tip along +z).
-* The MuJoCo camera ``wrist_camera`` looks along its -z with +y up, so its frame is the optical
-  frame rotated by pi about x.
+Frames and the camera-to-TCP transform are UMI's conventions, defined once in :mod:`core.umi`.
 
 :func:`add_umi_gripper` adds the palm, the two parallel fingers (0-0.085 m opening, one
 position actuator), the TCP site and the wrist camera under a parent body, so that the TCP
@@ -20,15 +13,9 @@ import mujoco
 import numpy as np
 
 from core import geometry as geo
+from core.umi import CAMERA_TO_TCP_TRANSLATION, GRIPPER_MAX_WIDTH, R_OPTICAL_MJCAMERA, T_CAMERA_TCP
 
-#: TCP in the camera optical frame [m] (no rotation).
-CAMERA_TO_TCP_TRANSLATION = np.array([0.0, 0.086, 0.21965])
-#: Camera optical frame -> TCP, ``(4, 4)``: ``p_camera = T_camera_tcp @ p_tcp``.
-T_CAMERA_TCP = geo.make_transform(np.eye(3), CAMERA_TO_TCP_TRANSLATION)
-#: MuJoCo camera frame (looks along -z, +y up) expressed in the optical frame.
-R_OPTICAL_MJCAMERA = np.diag([1.0, -1.0, -1.0])
-
-GRIPPER_MAX_WIDTH = 0.085  # m, finger tip to finger tip
+__all__ = ["CAMERA_TO_TCP_TRANSLATION", "GRIPPER_MAX_WIDTH", "R_OPTICAL_MJCAMERA", "T_CAMERA_TCP", "add_umi_gripper"]
 FINGER_LENGTH = 0.08  # m, along the TCP z
 FINGER_MASS = 0.03  # kg each
 PALM_MASS = 0.35  # kg (palm, camera, mount)

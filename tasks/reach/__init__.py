@@ -1,5 +1,7 @@
 """The ``reach`` task: follow target poses from a file."""
 
+from pathlib import Path
+
 from core.hookspecs import hookimpl
 from tasks.reach.config import ReachOptions
 
@@ -11,4 +13,5 @@ def register_tasks(register):
         factory="tasks.reach.task:ReachTask",
         options=ReachOptions,
         summary="follow the target poses of a trajectory file; success = the goal is reached",
+        example_options={"targets": str(Path(__file__).resolve().parent / "assets" / "reach_square.npz")},
     )

@@ -1,6 +1,6 @@
 """Target trajectories for the ``reach`` task, and the command that writes the shipped file.
 
-``python -m tasks.reach.targets configs/trajectories/reach_square.npz`` regenerates it.
+``python -m tasks.reach.targets tasks/reach/assets/reach_square.npz`` regenerates it.
 """
 
 from __future__ import annotations

@@ -1,0 +1,45 @@
+"""Contract checks for tasks (see :mod:`core.interfaces.task`)."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from core import geometry as geo
+from core.sim.scene import compile_scene
+from core.testing.checks import check
+
+
+@check("tasks")
+def check_scene_names_are_prefixed(subject) -> None:
+    task = subject.instance
+    model = task.build_scene().compile()
+    for objtype, count in ((mujoco.mjtObj.mjOBJ_BODY, model.nbody), (mujoco.mjtObj.mjOBJ_GEOM, model.ngeom),
+                           (mujoco.mjtObj.mjOBJ_SITE, model.nsite), (mujoco.mjtObj.mjOBJ_JOINT, model.njnt)):
+        for i in range(count):
+            name = mujoco.mj_id2name(model, objtype, i) or ""
+            assert name in ("", "world", "floor") or name.startswith(task.name), (
+                f"scene name {name!r} must start with the task name {task.name!r} (or be 'floor')"
+            )
+
+
+@check("tasks")
+def check_frames_and_length(subject) -> None:
+    task = subject.instance
+    assert geo.is_rigid(task.T_world_task), "T_world_task must be rigid"
+    assert task.episode_length_s > 0, "episode_length_s must be positive"
+    assert geo.is_rigid(task.robot_placement(subject.embodiment)), "robot_placement must be rigid"
+
+
+@check("tasks")
+def check_reset_is_reproducible(subject) -> None:
+    """Same seed -> same object state; success() is a bool."""
+    task, emb = subject.instance, subject.embodiment
+    states = []
+    for _ in range(2):
+        model, data = compile_scene(task, emb)
+        task.reset(model, data, np.random.default_rng(7))
+        mujoco.mj_forward(model, data)
+        states.append(data.qpos.copy())
+        assert isinstance(task.success(model, data), bool), "success() must return a bool"
+    np.testing.assert_allclose(states[0], states[1], err_msg="reset with the same seed must give the same state")

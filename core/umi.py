@@ -1,0 +1,24 @@
+"""UMI conventions every embodiment that runs UMI policies must honour (facts §1).
+
+* **TCP frame**: x right, y down, z forward along the fingers; origin between the finger tips.
+* **Camera optical frame**: the wrist camera lens, axes parallel to the TCP's. The TCP lies at
+  ``(0, 0.086, 0.21965)`` m in it (0.086 m lens to gripper centre along +y; 0.01465 m lens to
+  mount screw + 0.205 m screw to finger tip along +z), no rotation.
+* A MuJoCo camera looks along its -z with +y up: its frame is the optical frame rotated by pi
+  about x (:data:`R_OPTICAL_MJCAMERA`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from core import geometry as geo
+
+#: TCP in the camera optical frame [m] (no rotation).
+CAMERA_TO_TCP_TRANSLATION = np.array([0.0, 0.086, 0.21965])
+#: Camera optical frame -> TCP, ``(4, 4)``: ``p_camera = T_CAMERA_TCP @ p_tcp``.
+T_CAMERA_TCP = geo.make_transform(np.eye(3), CAMERA_TO_TCP_TRANSLATION)
+#: MuJoCo camera frame (looks along -z, +y up) expressed in the optical frame.
+R_OPTICAL_MJCAMERA = np.diag([1.0, -1.0, -1.0])
+#: Largest finger-tip opening of the UMI gripper [m].
+GRIPPER_MAX_WIDTH = 0.085

@@ -1,0 +1,128 @@
+"""The episode loop end to end on the reach skeleton, and its MCAP log read independently."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+
+from core.config import parse_config, resolve
+from core.registry import default_registry
+from core.runtime.episode import Episode, EpisodeSettings
+from core.runtime.run import build_parts, run_episodes
+
+TARGETS = "tasks/reach/assets/reach_square.npz"
+
+
+def reach_config(**run):
+    return parse_config({
+        "run": run,
+        "embodiment": {"name": "umi_gripper"},
+        "policy": {"name": "replay", "options": {"path": TARGETS}},
+        "task": {"name": "reach", "options": {"targets": TARGETS}},
+    })
+
+
+@pytest.fixture(scope="module")
+def resolved():
+    return resolve(reach_config(), default_registry())
+
+
+def test_reach_episode_succeeds_and_tracks(resolved, tmp_path):
+    summary = run_episodes(resolved, episodes=1, output_dir=tmp_path)
+    result = summary.results[0]
+    assert result.success and result.survived
+    assert result.duration_s == pytest.approx(9.0, abs=0.01)
+    assert result.position_error < 0.01  # m: the hand lags the 0.1 m/s square by a few mm
+    assert result.orientation_error < 0.02  # rad
+
+
+def test_mcap_log_is_readable_by_an_independent_reader(resolved, tmp_path):
+    summary = run_episodes(resolved, episodes=1, output_dir=tmp_path)
+    path = summary.results[0].log_path
+    topics, schemas, decoded, events = {}, {}, {}, []
+    factory = DecoderFactory()
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        for schema, channel, message in reader.iter_messages():
+            topics[channel.topic] = topics.get(channel.topic, 0) + 1
+            schemas[channel.topic] = schema.name if schema else None
+            if channel.message_encoding == "json":
+                events.append(json.loads(message.data))
+            elif channel.topic not in decoded:
+                decoded[channel.topic] = factory.decoder_for(channel.message_encoding, schema)(message.data)
+    assert schemas["/tcp"] == "foxglove.PoseInFrame"
+    assert schemas["/joints"] == "foxglove.JointStates"
+    assert schemas["/odometry"] == "foxglove.PoseInFrame"
+    assert schemas["/target_trajectory"] == "foxglove.PosesInFrame"
+    assert topics["/tcp"] == 450  # 9 s at 50 Hz
+    assert decoded["/tcp"].frame_id == "task"
+    assert len(decoded["/joints"].joints) == 7
+    assert schemas["/events"] == "mobilize.Event"
+    assert events[-1]["kind"] == "result" and events[-1]["success"] is True
+
+
+def test_episode_is_deterministic_for_a_seed(resolved):
+    a = Episode(build_parts(resolved, 3), EpisodeSettings(seed=3)).run()
+    b = Episode(build_parts(resolved, 3), EpisodeSettings(seed=3)).run()
+    assert a.position_error == b.position_error and a.orientation_error == b.orientation_error
+
+
+def test_interrupted_episode_leaves_a_valid_log(resolved, tmp_path):
+    """Ctrl-C in the middle of an episode: the MCAP file is finalised with what was logged."""
+    log = tmp_path / "interrupted.mcap"
+    episode = Episode(build_parts(resolved, 0), EpisodeSettings(log_path=log))
+
+    def interrupt(ep):
+        if ep.clock.now >= 2.0:
+            raise KeyboardInterrupt
+
+    episode.step_hooks.append(interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        episode.run()
+    with open(log, "rb") as f:
+        reader = make_reader(f)
+        stamps = [m.log_time for _, c, m in reader.iter_messages(topics=["/tcp"])]
+        summary = reader.get_summary()
+    assert summary is not None, "the file must have its summary section (closed properly)"
+    assert len(stamps) == 100 and max(stamps) / 1e9 == pytest.approx(1.98, abs=1e-6)
+
+
+def test_stale_odometry_holds_and_is_recorded(resolved):
+    """Odometry frozen from t=2 s on: the safety layer holds the pose and logs why."""
+    parts = build_parts(resolved, 0)
+    source = parts.odometry
+    original = source.observe
+
+    def freeze(t, T):
+        if t < 2.0:
+            original(t, T)
+
+    source.observe = freeze
+    episode = Episode(parts, EpisodeSettings())
+    result = episode.run()
+    reasons = [r for _, kind, r in result.events if kind == "safety"]
+    assert any(r.startswith("stale odometry") for r in reasons), reasons
+    assert not result.success  # the hand stopped at 2 s + 0.3 s, far from the goal
+
+
+def test_cameras_requested_by_a_policy_are_rendered(resolved):
+    from core.interfaces.policy import ObservationSpec
+
+    parts = build_parts(resolved, 0)
+    seen = []
+    policy = parts.policy
+    policy.observation_spec = ObservationSpec(cameras={"wrist_camera": (96, 128)})
+    predict = policy.predict
+
+    def spy(obs):
+        seen.append(obs.images["wrist_camera"].rgb)
+        return predict(obs)
+
+    policy.predict = spy
+    Episode(parts, EpisodeSettings(episode_length_s=0.3)).run()
+    assert seen and seen[0].shape == (96, 128, 3) and seen[0].dtype == np.uint8
+    assert seen[0].std() > 1.0  # a real picture, not a blank buffer

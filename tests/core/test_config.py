@@ -1,0 +1,121 @@
+"""Run configs: structure, plugin names, options, capability pairing, all before anything runs."""
+
+from __future__ import annotations
+
+import pytest
+
+from core.capabilities import Capability
+from core.config import load_config, parse_config, resolve
+from core.errors import CompatibilityError, ConfigError
+from core.registry import default_registry
+
+GOOD = """
+[run]
+episodes = 2
+seed = 5
+
+[embodiment]
+name = "umi_gripper"
+
+[policy]
+name = "replay"
+options = { path = "tasks/reach/assets/reach_square.npz" }
+
+[task]
+name = "reach"
+options = { targets = "tasks/reach/assets/reach_square.npz" }
+"""
+
+
+def write(tmp_path, text: str):
+    path = tmp_path / "run.toml"
+    path.write_text(text)
+    return path
+
+
+def test_good_config_resolves_with_default_controller_and_odometry(tmp_path):
+    cfg = load_config(write(tmp_path, GOOD))
+    resolved = resolve(cfg, default_registry())
+    assert cfg.run.episodes == 2 and cfg.run.seed == 5
+    assert resolved.controller.entry.name == "pose_servo"  # the embodiment's default
+    assert resolved.odometry.entry.name == "sim"
+
+
+def test_shipped_configs_all_resolve():
+    from pathlib import Path
+
+    registry = default_registry()
+    configs = sorted(Path("configs").glob("*.toml"))
+    assert configs, "configs/ must ship example run configs"
+    for path in configs:
+        resolve(load_config(path), registry, source=str(path))
+
+
+def test_missing_file_names_it(tmp_path):
+    with pytest.raises(ConfigError, match="does not exist"):
+        load_config(tmp_path / "nope.toml")
+
+
+def test_malformed_toml_names_file_and_line(tmp_path):
+    path = write(tmp_path, "[run\nepisodes = 1\n")
+    with pytest.raises(ConfigError) as err:
+        load_config(path)
+    assert str(path) in str(err.value) and "line 1" in str(err.value)
+
+
+def test_unknown_section_is_refused(tmp_path):
+    with pytest.raises(ConfigError, match=r"\[robot\].*unknown field"):
+        load_config(write(tmp_path, GOOD + '\n[robot]\nname = "x"\n'))
+
+
+def test_missing_required_section(tmp_path):
+    text = GOOD.replace('[task]\nname = "reach"\noptions = { targets = "tasks/reach/assets/reach_square.npz" }\n', "")
+    with pytest.raises(ConfigError, match=r"\[task\].*required"):
+        load_config(write(tmp_path, text))
+
+
+def test_wrong_type_in_run_section(tmp_path):
+    with pytest.raises(ConfigError, match=r"\[run.episodes\]"):
+        load_config(write(tmp_path, GOOD.replace("episodes = 2", 'episodes = "two"')))
+
+
+def test_unknown_plugin_lists_valid_names(tmp_path):
+    cfg = load_config(write(tmp_path, GOOD.replace('name = "umi_gripper"', 'name = "umi_grippr"')))
+    with pytest.raises(ConfigError) as err:
+        resolve(cfg, default_registry(), source="run.toml")
+    assert "umi_grippr" in str(err.value) and "umi_gripper" in str(err.value) and "run.toml" in str(err.value)
+
+
+def test_option_of_wrong_type_names_plugin_and_field(tmp_path):
+    text = GOOD.replace('name = "umi_gripper"', 'name = "umi_gripper"\noptions = { max_force = "strong" }')
+    cfg = load_config(write(tmp_path, text))
+    with pytest.raises(ConfigError) as err:
+        resolve(cfg, default_registry())
+    msg = str(err.value)
+    assert "umi_gripper" in msg and "max_force" in msg and "valid options" in msg
+
+
+def test_unknown_option_is_refused(tmp_path):
+    text = GOOD.replace('name = "umi_gripper"', 'name = "umi_gripper"\noptions = { max_forse = 3.0 }')
+    with pytest.raises(ConfigError, match="max_forse"):
+        resolve(load_config(write(tmp_path, text)), default_registry())
+
+
+def test_capability_mismatch_is_refused_before_running(tmp_path):
+    """A task needing a capability the embodiment lacks is refused, naming the capability."""
+    from core.registry import PluginEntry
+
+    registry = default_registry()
+    registry.load()
+    reach = registry.get("tasks", "reach")
+    registry._entries["tasks"]["reach"] = PluginEntry(
+        kind="tasks", name="reach", factory=reach.factory, options=reach.options, origin=reach.origin,
+        requires=frozenset({Capability.LEGGED}),
+    )
+    cfg = parse_config(
+        {"embodiment": {"name": "umi_gripper"}, "policy": {"name": "replay", "options": {"path": "x"}},
+         "task": {"name": "reach", "options": {"targets": "x"}}}
+    )
+    with pytest.raises(CompatibilityError) as err:
+        resolve(cfg, registry)
+    assert "legged" in str(err.value) and "umi_gripper" in str(err.value)
