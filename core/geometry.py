@@ -258,11 +258,19 @@ def is_rigid(T: np.ndarray, tol: float = 1e-5) -> bool:
 
 
 def geodesic_angle(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
-    """Angle [rad] of ``R_a R_b^T``: ``arccos((tr(R_a R_b^T) - 1) / 2)``, clipped for safety."""
+    """Angle [rad] in ``[0, pi]`` of ``M = R_a R_b^T``: ``arccos((tr(M) - 1) / 2)`` (facts §5).
+
+    Evaluated as ``atan2(|vee(M - M^T)| / 2, (tr(M) - 1) / 2)``, the same angle for rotation
+    matrices (``sin`` and ``cos`` of it), but accurate near 0 and pi where ``arccos`` turns
+    round-off into about 2e-8 rad (two equal matrices would differ by that much).
+    """
     R_a = _as_array(R_a, (3, 3), "rotation matrix")
     R_b = _as_array(R_b, (3, 3), "rotation matrix")
-    tr = np.einsum("...ij,...ij->...", R_a, R_b)  # tr(R_a R_b^T)
-    return np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0))
+    M = R_a @ np.swapaxes(R_b, -1, -2)
+    cos = (M[..., 0, 0] + M[..., 1, 1] + M[..., 2, 2] - 1.0) / 2.0
+    vee = np.stack([M[..., 2, 1] - M[..., 1, 2], M[..., 0, 2] - M[..., 2, 0], M[..., 1, 0] - M[..., 0, 1]], -1)
+    sin = np.linalg.norm(vee, axis=-1) / 2.0
+    return np.arctan2(sin, cos)
 
 
 def quat_angle(q_a: np.ndarray, q_b: np.ndarray) -> np.ndarray:

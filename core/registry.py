@@ -67,6 +67,8 @@ class PluginEntry:
     factory: str | Callable[..., Any]
     options: type[BaseModel]
     origin: str
+    #: the plugin (plugins.toml key or entry-point name) that registered the entry
+    plugin: str = ""
     summary: str = ""
     capabilities: frozenset[Capability] = frozenset()
     requires: frozenset[Capability] = frozenset()
@@ -176,14 +178,14 @@ class Registry:
             for impl in getattr(pm.hook, hook_name).get_hookimpls():
                 origin = impl.plugin_name
                 try:
-                    impl.function(register=self._register_callback(kind, origin))
+                    impl.function(register=self._register_callback(kind, origin, self._plugins[origin]))
                 except PluginError:
                     raise
                 except Exception as exc:
                     raise PluginError(f"plugin {origin} raised in {hook_name}: {exc!r}") from exc
         self._loaded = True
 
-    def _register_callback(self, kind: str, origin: str) -> Callable[..., None]:
+    def _register_callback(self, kind: str, origin: str, plugin: str) -> Callable[..., None]:
         def register(
             name: str,
             factory: str | Callable[..., Any],
@@ -209,7 +211,7 @@ class Registry:
                     f"rename one, or restrict the loaded set with {ENV_RESTRICT}"
                 )
             self._entries[kind][name] = PluginEntry(
-                kind=kind, name=name, factory=factory, options=options, origin=origin, summary=summary,
+                kind=kind, name=name, factory=factory, options=options, origin=origin, plugin=plugin, summary=summary,
                 capabilities=frozenset(Capability(c) for c in capabilities),
                 requires=frozenset(Capability(c) for c in requires),
                 example_options=dict(example_options or {}),
@@ -247,9 +249,9 @@ class Registry:
             ) from None
 
     def find(self, name: str) -> list[PluginEntry]:
-        """Every entry of any kind with this name (``plugins check NAME``)."""
+        """Entries named ``name``, or registered by the plugin ``name`` (``plugins check NAME``)."""
         self.load()
-        return [self._entries[k][name] for k in hookspecs.KINDS if name in self._entries[k]]
+        return [e for k in hookspecs.KINDS for e in self._entries[k].values() if name in (e.name, e.plugin)]
 
     def _check_kind(self, kind: str) -> None:
         if kind not in hookspecs.KINDS:

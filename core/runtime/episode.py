@@ -28,7 +28,7 @@ import mujoco
 import numpy as np
 
 from core import geometry as geo
-from core.clock import SimClock, Schedule
+from core.clock import Schedule, SimClock
 from core.interfaces import Controller, Embodiment, OdometrySource, Task, TrajectoryPolicy
 from core.runtime.mcap_log import EpisodeLog
 from core.runtime.metrics import EpisodeResult, TrackingMetrics

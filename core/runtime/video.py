@@ -20,7 +20,7 @@ class VideoRecorder:
     """Use as ``episode.step_hooks.append(recorder)``; call :meth:`close` at the end."""
 
     def __init__(self, path: Path, model: mujoco.MjModel, camera: str | None = None, fps: float = 30.0,
-                 size: tuple[int, int] = (480, 640)) -> None:
+                 size: tuple[int, int] = (360, 480)) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         if camera is None:

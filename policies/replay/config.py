@@ -14,4 +14,6 @@ class ReplayOptions(BaseModel):
     path: Path = Field(description="trajectory file (.npz); times are seconds from the episode start")
     rate_hz: float = Field(10.0, gt=0, le=100, description="prediction rate [Hz]")
     horizon_s: float = Field(1.0, gt=0, description="length of each emitted trajectory [s]")
-    time_offset_s: float = Field(0.0, description="added to the file's times [s]")
+    approach_s: float = Field(
+        2.0, ge=0, description="first move from the current TCP to the file's first waypoint in this time [s]"
+    )

@@ -25,7 +25,7 @@ class ReachTask(Task):
         self.options = options
         self.targets = load_trajectory(options.targets)
         self.goal = self.targets.transforms()[-1]
-        self.episode_length_s = options.episode_length_s or (self.targets.end + 1.0)
+        self.episode_length_s = options.episode_length_s or (self.targets.end - self.targets.start + 3.0)
         self._tcp_site = -1
 
     def build_scene(self) -> mujoco.MjSpec:

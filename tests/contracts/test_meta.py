@@ -12,7 +12,7 @@ from core.testing.checks import ALL_CHECKS
 
 
 def test_every_hook_is_documented():
-    for kind, hook_name in hookspecs.KINDS.items():
+    for hook_name in hookspecs.KINDS.values():
         fn = getattr(hookspecs, hook_name)
         doc = inspect.getdoc(fn) or ""
         assert "factory(options, context)" in doc, f"{hook_name} must document its factory signature"
@@ -41,7 +41,7 @@ def test_every_plugins_toml_entry_imports_and_registers_its_name():
 def test_plugin_init_files_hold_only_hookimpls():
     """A plugin folder's __init__.py is the hookimpl and nothing else (no implementation code)."""
     table = tomllib.loads(BUILTIN_PLUGINS_TOML.read_text())
-    for kind, names in table.items():
+    for names in table.values():
         for target in names.values():
             module = importlib.import_module(target.partition(":")[0])
             functions = [n for n, v in vars(module).items() if inspect.isfunction(v) and v.__module__ == module.__name__]
@@ -57,8 +57,8 @@ def test_every_check_can_fail_on_a_broken_plugin():
     import pytest
 
     from core import geometry as geo
-    from core.testing.runner import ContractFailure, run_checks
     from core.registry import PluginEntry
+    from core.testing.runner import ContractFailure, run_checks
     from embodiments.umi_gripper.config import UmiGripperOptions
     from embodiments.umi_gripper.embodiment import UmiGripper
 

@@ -35,7 +35,7 @@ def test_reach_episode_succeeds_and_tracks(resolved, tmp_path):
     summary = run_episodes(resolved, episodes=1, output_dir=tmp_path)
     result = summary.results[0]
     assert result.success and result.survived
-    assert result.duration_s == pytest.approx(9.0, abs=0.01)
+    assert result.duration_s == pytest.approx(11.0, abs=0.01)
     assert result.position_error < 0.01  # m: the hand lags the 0.1 m/s square by a few mm
     assert result.orientation_error < 0.02  # rad
 
@@ -58,7 +58,7 @@ def test_mcap_log_is_readable_by_an_independent_reader(resolved, tmp_path):
     assert schemas["/joints"] == "foxglove.JointStates"
     assert schemas["/odometry"] == "foxglove.PoseInFrame"
     assert schemas["/target_trajectory"] == "foxglove.PosesInFrame"
-    assert topics["/tcp"] == 450  # 9 s at 50 Hz
+    assert topics["/tcp"] == 550  # 11 s at 50 Hz
     assert decoded["/tcp"].frame_id == "task"
     assert len(decoded["/joints"].joints) == 7
     assert schemas["/events"] == "mobilize.Event"
@@ -92,13 +92,13 @@ def test_interrupted_episode_leaves_a_valid_log(resolved, tmp_path):
 
 
 def test_stale_odometry_holds_and_is_recorded(resolved):
-    """Odometry frozen from t=2 s on: the safety layer holds the pose and logs why."""
+    """Odometry frozen from t=5 s on (mid-square): the safety layer holds the pose and logs why."""
     parts = build_parts(resolved, 0)
     source = parts.odometry
     original = source.observe
 
     def freeze(t, T):
-        if t < 2.0:
+        if t < 5.0:
             original(t, T)
 
     source.observe = freeze
@@ -106,7 +106,7 @@ def test_stale_odometry_holds_and_is_recorded(resolved):
     result = episode.run()
     reasons = [r for _, kind, r in result.events if kind == "safety"]
     assert any(r.startswith("stale odometry") for r in reasons), reasons
-    assert not result.success  # the hand stopped at 2 s + 0.3 s, far from the goal
+    assert not result.success  # the hand stopped at a corner of the square, away from the goal
 
 
 def test_cameras_requested_by_a_policy_are_rendered(resolved):

@@ -1,0 +1,191 @@
+"""``ConditionalUnet1D``: Diffusion Policy's 1-D temporal U-Net with FiLM conditioning.
+
+State-dict names match Diffusion Policy's module of the same name (under ``model.*`` in a
+UMI checkpoint)::
+
+    diffusion_step_encoder.{1,3}.{weight,bias}        sinusoid(E) -> Linear(E,4E) -> Mish -> Linear(4E,E)
+    down_modules.i.{0,1}.<res block>                   two residual blocks per level
+    down_modules.i.2.conv.{weight,bias}                Conv1d(C, C, 3, stride 2, pad 1), not on the last level
+    mid_modules.{0,1}.<res block>
+    up_modules.i.{0,1}.<res block>, up_modules.i.2.conv  ConvTranspose1d(C, C, 4, stride 2, pad 1)
+    final_conv.0.block.{0,1}, final_conv.1             Conv1dBlock(C0, C0), Conv1d(C0, action_dim, 1)
+
+    <res block> = blocks.{0,1}.block.{0,1}  (Conv1d(k, pad k//2) -> GroupNorm(g) -> Mish) x 2
+                  cond_encoder.1            Mish -> Linear(cond_dim, 2C): per-channel scale, bias
+                  residual_conv             Conv1d(in, out, 1) when in != out
+
+The condition is ``[step embedding (E), global condition]``; each residual block applies
+``scale * h + bias`` (FiLM) after its first conv block. Shapes: sample ``(B, T, action_dim)``
+-> noise prediction ``(B, T, action_dim)``; ``T`` must be divisible by ``2**(levels-1)``
+(16 for UMI's three levels is).
+
+Two details kept from the original: the up path has ``levels - 1`` stages, each ending with
+an upsample (so the skip of the first level is never used), and the final ``Conv1dBlock``
+uses 8 groups whatever ``n_groups`` says.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import torch
+from torch import nn
+
+#: groups of the final Conv1dBlock (Diffusion Policy leaves it at its default)
+FINAL_BLOCK_GROUPS = 8
+#: base of the sinusoidal step embedding's frequency ladder
+SINUSOID_MAX_PERIOD = 10000.0
+
+
+@dataclass(frozen=True)
+class UnetConfig:
+    """Architecture of a ConditionalUnet1D (UMI: E=128, dims 256/512/1024, kernel 5, 8 groups, FiLM)."""
+
+    input_dim: int
+    global_cond_dim: int
+    diffusion_step_embed_dim: int = 128
+    down_dims: tuple[int, ...] = (256, 512, 1024)
+    kernel_size: int = 5
+    n_groups: int = 8
+    cond_predict_scale: bool = True
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["down_dims"] = list(self.down_dims)
+        return d
+
+
+def sinusoidal_embedding(t: torch.Tensor, dim: int) -> torch.Tensor:
+    """``(B,)`` timesteps -> ``(B, dim)``: ``[sin(t w_i), cos(t w_i)]``, ``w_i = 10000^(-i/(dim/2-1))``."""
+    half = dim // 2
+    freqs = torch.exp(torch.arange(half, device=t.device) * (-math.log(SINUSOID_MAX_PERIOD) / (half - 1)))
+    arg = t.to(torch.float32)[:, None] * freqs[None, :]
+    return torch.cat([arg.sin(), arg.cos()], dim=-1)
+
+
+class SinusoidalPosEmb(nn.Module):
+    def __init__(self, dim: int) -> None:
+        super().__init__()
+        self.dim = dim
+
+    def forward(self, t: torch.Tensor) -> torch.Tensor:
+        return sinusoidal_embedding(t, self.dim)
+
+
+class Conv1dBlock(nn.Module):
+    """Conv1d (same padding) -> GroupNorm -> Mish, as ``block.{0,1}``."""
+
+    def __init__(self, c_in: int, c_out: int, kernel_size: int, n_groups: int = 8) -> None:
+        super().__init__()
+        self.block = nn.Sequential(
+            nn.Conv1d(c_in, c_out, kernel_size, padding=kernel_size // 2),
+            nn.GroupNorm(n_groups, c_out),
+            nn.Mish(),
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.block(x)
+
+
+class _CondProjection(nn.Sequential):
+    """Mish -> Linear; indices 0 and 1 like the original (its third module only reshapes)."""
+
+    def __init__(self, cond_dim: int, out: int) -> None:
+        super().__init__(nn.Mish(), nn.Linear(cond_dim, out))
+
+
+class ConditionalResidualBlock1D(nn.Module):
+    """Two conv blocks with FiLM (``scale * h + bias``, or ``h + bias``) in between, plus a skip."""
+
+    def __init__(self, c_in: int, c_out: int, cond_dim: int, kernel_size: int, n_groups: int, film_scale: bool):
+        super().__init__()
+        self.blocks = nn.ModuleList(
+            [Conv1dBlock(c_in, c_out, kernel_size, n_groups), Conv1dBlock(c_out, c_out, kernel_size, n_groups)]
+        )
+        self.out_channels = c_out
+        self.film_scale = film_scale
+        self.cond_encoder = _CondProjection(cond_dim, 2 * c_out if film_scale else c_out)
+        self.residual_conv = nn.Conv1d(c_in, c_out, 1) if c_in != c_out else nn.Identity()
+
+    def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        h = self.blocks[0](x)
+        embed = self.cond_encoder(cond)
+        if self.film_scale:
+            scale, bias = embed.reshape(embed.shape[0], 2, self.out_channels, 1).unbind(1)
+            h = scale * h + bias
+        else:
+            h = h + embed[:, :, None]
+        return self.blocks[1](h) + self.residual_conv(x)
+
+
+class Downsample1d(nn.Module):
+    def __init__(self, dim: int) -> None:
+        super().__init__()
+        self.conv = nn.Conv1d(dim, dim, 3, 2, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.conv(x)
+
+
+class Upsample1d(nn.Module):
+    def __init__(self, dim: int) -> None:
+        super().__init__()
+        self.conv = nn.ConvTranspose1d(dim, dim, 4, 2, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.conv(x)
+
+
+class ConditionalUnet1D(nn.Module):
+    """Noise predictor ``eps(x_t, t, global_cond)``; see the module docstring."""
+
+    def __init__(self, cfg: UnetConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        e = cfg.diffusion_step_embed_dim
+        dims = [cfg.input_dim, *cfg.down_dims]
+        cond_dim = e + cfg.global_cond_dim
+        levels = list(zip(dims[:-1], dims[1:]))
+
+        def res(c_in: int, c_out: int) -> ConditionalResidualBlock1D:
+            return ConditionalResidualBlock1D(
+                c_in, c_out, cond_dim, cfg.kernel_size, cfg.n_groups, cfg.cond_predict_scale
+            )
+
+        self.diffusion_step_encoder = nn.Sequential(
+            SinusoidalPosEmb(e), nn.Linear(e, 4 * e), nn.Mish(), nn.Linear(4 * e, e)
+        )
+        self.down_modules = nn.ModuleList(
+            nn.ModuleList([res(c_in, c_out), res(c_out, c_out),
+                           Downsample1d(c_out) if i < len(levels) - 1 else nn.Identity()])
+            for i, (c_in, c_out) in enumerate(levels)
+        )  # fmt: skip
+        mid = dims[-1]
+        self.mid_modules = nn.ModuleList([res(mid, mid), res(mid, mid)])
+        self.up_modules = nn.ModuleList(
+            nn.ModuleList([res(2 * c_out, c_in), res(c_in, c_in), Upsample1d(c_in)])
+            for c_in, c_out in reversed(levels[1:])
+        )
+        c0 = cfg.down_dims[0]
+        self.final_conv = nn.Sequential(
+            Conv1dBlock(c0, c0, cfg.kernel_size, FINAL_BLOCK_GROUPS), nn.Conv1d(c0, cfg.input_dim, 1)
+        )
+
+    def forward(self, sample: torch.Tensor, timestep: torch.Tensor | int, global_cond: torch.Tensor) -> torch.Tensor:
+        """``sample`` ``(B, T, A)``, ``timestep`` scalar or ``(B,)``, ``global_cond`` ``(B, G)`` -> ``(B, T, A)``."""
+        x = sample.transpose(1, 2)
+        t = torch.as_tensor(timestep, device=sample.device)
+        t = t.reshape(-1).expand(sample.shape[0]) if t.numel() == 1 else t
+        cond = torch.cat([self.diffusion_step_encoder(t), global_cond], dim=-1)
+        skips = []
+        for res1, res2, down in self.down_modules:
+            x = res2(res1(x, cond), cond)
+            skips.append(x)
+            x = down(x)
+        for mid in self.mid_modules:
+            x = mid(x, cond)
+        for res1, res2, up in self.up_modules:
+            x = torch.cat([x, skips.pop()], dim=1)
+            x = up(res2(res1(x, cond), cond))
+        return self.final_conv(x).transpose(1, 2)

@@ -1,0 +1,61 @@
+"""The mobilize CLI: help everywhere, listing, checks, runs, and clean errors."""
+
+from __future__ import annotations
+
+import pytest
+
+from core.cli import main
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["plugins", "--help"], ["plugins", "list", "--help"],
+                                  ["plugins", "check", "--help"], ["run", "--help"]])
+def test_help_on_every_command(argv, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    assert exit_.value.code == 0
+    assert "usage: mobilize" in capsys.readouterr().out
+
+
+def test_plugins_list_shows_every_kind(capsys):
+    assert main(["plugins", "list"]) == 0
+    out = capsys.readouterr().out
+    for name in ("umi_gripper", "pose_servo", "sim", "replay", "reach"):
+        assert name in out
+
+
+def test_plugins_check_selects_checks(capsys):
+    assert main(["plugins", "check", "umi_gripper", "-k", "camera"]) == 0
+    out = capsys.readouterr().out
+    assert "check_camera_to_tcp_transform" in out and "check_holds_default_pose" not in out
+
+
+def test_unknown_plugin_is_a_clean_error(capsys):
+    assert main(["plugins", "check", "nonexistent"]) == 2
+    err = capsys.readouterr().err
+    assert "no plugin named 'nonexistent'" in err and "umi_gripper" in err
+
+
+def test_run_prints_a_summary_and_writes_logs(tmp_path, capsys):
+    assert main(["run", "configs/reach_umi_gripper.toml", "--episodes", "1", "--output", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "reach on umi_gripper" in out and "100.0" in out
+    assert (tmp_path / "episode_000.mcap").stat().st_size > 10_000
+
+
+def test_run_with_a_bad_config_is_a_clean_error(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[embodiment]\nname = "umi_gripper"\n[policy]\nname = "replay"\n[task]\nname = "reach"\n')
+    assert main(["run", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "replay" in err and "path" in err and "Field required" in err
+
+
+def test_run_records_a_video(tmp_path):
+    import cv2
+
+    video = tmp_path / "ep.mp4"
+    assert main(["run", "configs/reach_umi_gripper.toml", "--episodes", "1", "--output", str(tmp_path),
+                 "--video", str(video)]) == 0
+    cap = cv2.VideoCapture(str(video))
+    frames = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+    assert frames == pytest.approx(11.0 * 30, abs=2)
