@@ -38,6 +38,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from core.errors import CompatibilityError, ConfigError, UnknownPluginError
 from core.registry import BuildContext, PluginEntry, Registry
+from core.runtime.safety import SafetyConfig
 
 
 class PluginChoice(BaseModel):
@@ -59,6 +60,7 @@ class RunSection(BaseModel):
     log_images: bool = Field(True, description="put camera frames into the MCAP log")
     episode_length_s: float | None = Field(None, gt=0, description="override the task's episode length [s]")
     smoothing_window_s: float = Field(0.1, ge=0, description="trajectory merge cross-fade [s] (push: 0.3)")
+    policy_latency_s: float = Field(0.0, ge=0, description="simulated policy inference time [s]")
 
 
 class RunConfig(BaseModel):
@@ -71,6 +73,8 @@ class RunConfig(BaseModel):
     odometry: PluginChoice = Field(default_factory=lambda: PluginChoice(name="sim"))
     policy: PluginChoice
     task: PluginChoice
+    #: safety-layer thresholds; unset fields take the embodiment's overrides, then the defaults
+    safety: dict[str, Any] = Field(default_factory=dict)
 
 
 def _format_validation(exc: ValidationError, source: str) -> str:
@@ -79,7 +83,7 @@ def _format_validation(exc: ValidationError, source: str) -> str:
         loc = ".".join(str(p) for p in err["loc"])
         hint = ""
         if err["type"] == "extra_forbidden":
-            hint = " (unknown field: check its spelling; valid sections are run, embodiment, controller, odometry, policy, task)"
+            hint = " (unknown field: check its spelling; valid sections are run, embodiment, controller, odometry, policy, task, safety)"
         elif err["type"] == "missing":
             hint = " (required: add it to the file)"
         lines.append(f"  [{loc}] {err['msg']}{hint}")
@@ -147,6 +151,10 @@ def resolve(config: RunConfig, registry: Registry, source: str = "<config>") -> 
     odometry = _lookup(registry, "odometry", config.odometry, source)
     policy = _lookup(registry, "policies", config.policy, source)
     task = _lookup(registry, "tasks", config.task, source)
+    try:
+        SafetyConfig.model_validate(config.safety)
+    except ValidationError as exc:
+        raise ConfigError(_format_validation(exc, source).replace("invalid run config", "invalid [safety] section")) from None
     provided = embodiment.entry.capabilities
     for needer in (task, controller):
         missing = needer.entry.requires - provided

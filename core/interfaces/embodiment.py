@@ -64,6 +64,8 @@ class Embodiment(ABC):
     tcp_site: str = "tcp"
     wrist_camera: str = "wrist_camera"
     gripper_range: tuple[float, float] = (0.0, 0.085)
+    #: fastest gripper width change the hardware allows [m/s] (ARX5: 0.1)
+    gripper_max_speed: float = float("inf")
     default_controller: str
     #: Camera optical frame -> TCP (the embodiment's promise), ``(4, 4)``.
     T_camera_tcp: np.ndarray
@@ -94,6 +96,10 @@ class Embodiment(ABC):
     @abstractmethod
     def make_actuator(self, model: mujoco.MjModel, data: mujoco.MjData) -> SimActuator:
         """The low-level loop for a compiled scene that contains this robot."""
+
+    def safety_overrides(self) -> dict[str, object]:
+        """Safety-layer thresholds this embodiment needs (see :class:`core.runtime.safety.SafetyConfig`)."""
+        return {}
 
     def nominal_base_height(self) -> float:
         """Height [m] of the base origin above the floor (or mount) when standing."""

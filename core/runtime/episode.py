@@ -35,6 +35,7 @@ from core.runtime.metrics import EpisodeResult, TrackingMetrics
 from core.runtime.safety import SafetyConfig, SafetyLayer
 from core.sim.cameras import CameraRig
 from core.sim.scene import compile_scene
+from core.errors import TrajectoryError
 from core.trajectory import Trajectory, TrajectoryBuffer
 from core.values import CameraFrame, Observation
 
@@ -77,7 +78,8 @@ class Episode:
         self.clock = SimClock(self.model.opt.timestep)
         self.buffer = TrajectoryBuffer(settings.smoothing_window_s)
         self.metrics = TrackingMetrics()
-        self.safety = SafetyLayer(settings.safety or SafetyConfig(), parts.embodiment)
+        safety = settings.safety or SafetyConfig.model_validate(parts.embodiment.safety_overrides())
+        self.safety = SafetyLayer(safety, parts.embodiment)
         self.T_task_world = geo.invert_transform(parts.task.T_world_task)
         self.cameras = CameraRig(self.model, parts.policy.observation_spec.cameras)
         self._pending: deque[tuple[float, Trajectory]] = deque()
@@ -128,6 +130,26 @@ class Episode:
             privileged["T_task_base"] = self.true_T_task_base()
         return Observation(t, T_task_tcp, state.gripper_width, images, privileged)
 
+    def _predict(self, obs: Observation, log: EpisodeLog | None) -> Trajectory | None:
+        """Call the policy; a crash or a malformed trajectory is logged and dropped (the
+        buffer keeps the previous one and the watchdog holds if it goes on)."""
+        try:
+            traj = self.parts.policy.predict(obs)
+            if not isinstance(traj, Trajectory):
+                raise TrajectoryError(f"predict returned {type(traj).__name__}, not a Trajectory")
+            if traj.frame == "tcp":
+                traj = traj.in_frame(obs.T_task_tcp, "task")
+            elif traj.frame != "task":
+                raise TrajectoryError(f"trajectory frame {traj.frame!r} is neither 'task' nor 'tcp'")
+            return traj
+        except TrajectoryError as exc:
+            reason = f"policy output rejected: {exc}"
+        except Exception as exc:  # a crashing policy must not take the robot down with it
+            reason = f"policy raised {type(exc).__name__}: {exc}"
+        if not self.events or self.events[-1][2] != reason:
+            self.record(obs.t, "policy_fault", reason, log)
+        return None
+
     def run(self) -> EpisodeResult:
         p, s = self.parts, self.settings
         wall0 = time.perf_counter()
@@ -149,10 +171,9 @@ class Episode:
                     reading = p.odometry.read(t)
                     if reading.valid:
                         obs = self.observation(t, state, reading)
-                        traj = p.policy.predict(obs)
-                        if traj.frame == "tcp":
-                            traj = traj.in_frame(obs.T_task_tcp, "task")
-                        self._pending.append((t + s.policy_latency_s, traj))
+                        traj = self._predict(obs, log)
+                        if traj is not None:
+                            self._pending.append((t + s.policy_latency_s, traj))
                         if log is not None and t - last_image_log >= LOG_IMAGE_PERIOD_S:
                             last_image_log = t
                             for frame in obs.images.values():
@@ -160,6 +181,7 @@ class Episode:
                 while self._pending and self._pending[0][0] <= t + 1e-9:
                     _, traj = self._pending.popleft()
                     merged = self.buffer.merge(traj, t)
+                    self.safety.trajectory_received(t)
                     if log is not None:
                         log.trajectory(t, merged.transforms())
                 if control_schedule.due(t):
@@ -172,7 +194,7 @@ class Episode:
                     if decision.hold:
                         command = self.safety.hold_command(state)
                     else:
-                        command = self.safety.limit(p.controller.step(state, reading, preview), state)
+                        command = self.safety.limit(p.controller.step(state, reading, decision.preview), state)
                     self.actuator.set_command(command)
                     if preview is not None:
                         T_target = self.buffer.current.sample_transforms(t)[0]

@@ -16,14 +16,25 @@ import numpy as np
 from core import geometry as geo
 
 
+def _nanmean(values: list[float]) -> float:
+    """Mean ignoring NaN; NaN (without a warning) when nothing is left."""
+    a = np.asarray(values, dtype=np.float64)
+    a = a[~np.isnan(a)]
+    return float(a.mean()) if a.size else float("nan")
+
+
 @dataclass
 class TrackingMetrics:
-    """Accumulates per-step tracking errors."""
+    """Accumulates per-step tracking errors: position [m], orientation [rad]."""
 
     position_errors: list[float] = field(default_factory=list)
     orientation_errors: list[float] = field(default_factory=list)
 
     def add(self, T_task_tcp: np.ndarray, T_task_target: np.ndarray) -> tuple[float, float]:
+        """Record one step; ``(4, 4)`` task-frame poses of the TCP and its target.
+
+        Returns ``(|p_tcp - p_target| [m], arccos((tr(R_tcp R_target^T) - 1) / 2) [rad])``.
+        """
         dp = float(np.linalg.norm(T_task_tcp[:3, 3] - T_task_target[:3, 3]))
         da = float(geo.geodesic_angle(T_task_tcp[:3, :3], T_task_target[:3, :3]))
         self.position_errors.append(dp)
@@ -57,7 +68,7 @@ class EpisodeResult:
 
 @dataclass
 class RunSummary:
-    """Aggregate over episodes."""
+    """Aggregate over episodes; the error means skip episodes without a value (NaN)."""
 
     results: list[EpisodeResult]
 
@@ -71,8 +82,8 @@ class RunSummary:
 
     @property
     def position_error(self) -> float:
-        return float(np.nanmean([r.position_error for r in self.results]))
+        return _nanmean([r.position_error for r in self.results])
 
     @property
     def orientation_error(self) -> float:
-        return float(np.nanmean([r.orientation_error for r in self.results]))
+        return _nanmean([r.orientation_error for r in self.results])

@@ -12,6 +12,7 @@ from core.config import ResolvedRun
 from core.registry import BuildContext
 from core.runtime.episode import Episode, EpisodeParts, EpisodeSettings
 from core.runtime.metrics import EpisodeResult, RunSummary
+from core.runtime.safety import SafetyConfig
 
 
 def build_parts(resolved: ResolvedRun, seed: int, run_dir: Path | None = None) -> EpisodeParts:
@@ -46,10 +47,13 @@ def run_episodes(
     for k in range(n):
         seed = cfg.seed + k
         parts = build_parts(resolved, seed, out)
+        safety = SafetyConfig.model_validate({**parts.embodiment.safety_overrides(), **resolved.config.safety})
         settings = EpisodeSettings(
             seed=seed,
             episode_length_s=cfg.episode_length_s,
             smoothing_window_s=cfg.smoothing_window_s,
+            policy_latency_s=cfg.policy_latency_s,
+            safety=safety,
             log_path=out / f"episode_{k:03d}.mcap" if cfg.log_mcap else None,
             log_images=cfg.log_images,
         )
