@@ -154,7 +154,8 @@ def resolve(config: RunConfig, registry: Registry, source: str = "<config>") -> 
     try:
         SafetyConfig.model_validate(config.safety)
     except ValidationError as exc:
-        raise ConfigError(_format_validation(exc, source).replace("invalid run config", "invalid [safety] section")) from None
+        message = _format_validation(exc, source).replace("invalid run config", "invalid [safety] section")
+        raise ConfigError(message) from None
     provided = embodiment.entry.capabilities
     for needer in (task, controller):
         missing = needer.entry.requires - provided

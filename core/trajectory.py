@@ -77,9 +77,7 @@ class Trajectory:
     # --- construction -------------------------------------------------------------------
 
     @classmethod
-    def from_transforms(
-        cls, times: np.ndarray, T: np.ndarray, gripper: np.ndarray, frame: str = "task"
-    ) -> Trajectory:
+    def from_transforms(cls, times: np.ndarray, T: np.ndarray, gripper: np.ndarray, frame: str = "task") -> Trajectory:
         """Build from ``(N, 4, 4)`` transforms."""
         p, q = geo.transform_to_pose(np.asarray(T))
         return cls(times, p, q, gripper, frame)
@@ -186,8 +184,7 @@ class TrajectoryBuffer:
         """Merge ``new`` (task frame) into the buffer at time ``now``; returns the result."""
         if new.frame != "task":
             raise TrajectoryError(
-                f"the buffer holds task-frame trajectories, got frame {new.frame!r}; "
-                "convert it with Trajectory.in_frame first"
+                f"the buffer holds task-frame trajectories, got frame {new.frame!r}; convert it with Trajectory.in_frame first"
             )
         old = self.current
         if old is None:

@@ -37,22 +37,17 @@ def load_trajectory(path: str | Path) -> Trajectory:
     try:
         loaded = np.load(path, allow_pickle=False)
         if not isinstance(loaded, np.lib.npyio.NpzFile):
-            raise TrajectoryError(
-                f"{path}: is a single .npy array, not a .npz archive with {', '.join(FIELDS)} (+ frame)"
-            )
+            raise TrajectoryError(f"{path}: is a single .npy array, not a .npz archive with {', '.join(FIELDS)} (+ frame)")
         with loaded as data:
             missing = [k for k in FIELDS if k not in data]
             if missing:
-                raise TrajectoryError(
-                    f"{path}: missing arrays {missing}; a trajectory file has {', '.join(FIELDS)} (+ frame)"
-                )
+                raise TrajectoryError(f"{path}: missing arrays {missing}; a trajectory file has {', '.join(FIELDS)} (+ frame)")
             frame = "task"
             if "frame" in data:
                 frame_arr = data["frame"]
                 if frame_arr.ndim != 0 or frame_arr.dtype.kind != "U":
                     raise TrajectoryError(
-                        f"{path}: 'frame' must be a 0-d string array, got dtype {frame_arr.dtype} "
-                        f"shape {frame_arr.shape}"
+                        f"{path}: 'frame' must be a 0-d string array, got dtype {frame_arr.dtype} shape {frame_arr.shape}"
                     )
                 frame = str(frame_arr)
             arrays = {k: data[k] for k in FIELDS}

@@ -29,13 +29,13 @@ import numpy as np
 
 from core import geometry as geo
 from core.clock import Schedule, SimClock
+from core.errors import TrajectoryError
 from core.interfaces import Controller, Embodiment, OdometrySource, Task, TrajectoryPolicy
 from core.runtime.mcap_log import EpisodeLog
 from core.runtime.metrics import EpisodeResult, TrackingMetrics
 from core.runtime.safety import SafetyConfig, SafetyLayer
 from core.sim.cameras import CameraRig
 from core.sim.scene import compile_scene
-from core.errors import TrajectoryError
 from core.trajectory import Trajectory, TrajectoryBuffer
 from core.values import CameraFrame, Observation
 

@@ -260,9 +260,7 @@ def test_rot6d_decode_rejects_degenerate_rows():
 def test_transform_group_axioms(A, B, C, p):
     # associativity, checked also through point application
     np.testing.assert_allclose((A @ B) @ C, A @ (B @ C), atol=1e-9)
-    np.testing.assert_allclose(
-        geo.transform_points(A @ B, p), geo.transform_points(A, geo.transform_points(B, p)), atol=1e-9
-    )
+    np.testing.assert_allclose(geo.transform_points(A @ B, p), geo.transform_points(A, geo.transform_points(B, p)), atol=1e-9)
     # identity
     I = geo.make_transform()
     np.testing.assert_array_equal(I, np.eye(4))
@@ -486,9 +484,7 @@ def test_batched_equals_per_element(seed):
     # more than one leading dimension, and broadcasting one transform over many points
     q2 = qa[:6].reshape(2, 3, 4)
     np.testing.assert_allclose(geo.quat_to_matrix(q2), geo.quat_to_matrix(qa[:6]).reshape(2, 3, 3, 3), atol=0)
-    np.testing.assert_allclose(
-        geo.transform_points(Ta[0], p), np.stack([geo.transform_points(Ta[0], x) for x in p]), atol=1e-13
-    )
+    np.testing.assert_allclose(geo.transform_points(Ta[0], p), np.stack([geo.transform_points(Ta[0], x) for x in p]), atol=1e-13)
     assert geo.is_rigid(Ta)
 
 

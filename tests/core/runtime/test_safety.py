@@ -18,8 +18,8 @@ def state(t=0.0, T=T_TCP, width=0.05):
     return RobotState(t, q, np.zeros(7), np.zeros(7), T, width)
 
 
-def odom(t=0.0, valid=True, age=0.0, T=np.eye(4)):
-    return OdometryReading(t - age, T, valid, age)
+def odom(t=0.0, valid=True, age=0.0, T=None):
+    return OdometryReading(t - age, np.eye(4) if T is None else T, valid, age)
 
 
 def preview(t, T, width=0.05):
