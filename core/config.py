@@ -83,7 +83,10 @@ def _format_validation(exc: ValidationError, source: str) -> str:
         loc = ".".join(str(p) for p in err["loc"])
         hint = ""
         if err["type"] == "extra_forbidden":
-            hint = " (unknown field: check its spelling; valid sections are run, embodiment, controller, odometry, policy, task, safety)"
+            hint = (
+                " (unknown field: check its spelling; valid sections are run, embodiment, controller, "
+                "odometry, policy, task, safety)"
+            )
         elif err["type"] == "missing":
             hint = " (required: add it to the file)"
         lines.append(f"  [{loc}] {err['msg']}{hint}")
