@@ -69,6 +69,8 @@ def add_umi_gripper(
             friction=[1.5, 0.02, 0.001], condim=4, solref=[0.01, 1.0], solimp=[0.95, 0.99, 0.001, 0.5, 2.0],
             rgba=[0.9, 0.9, 0.9, 1], priority=1,
         )
+    # the pads touch at width 0: no permanent self-contact between the fingers
+    spec.add_exclude(bodyname1="finger_left", bodyname2="finger_right")
     spec.add_equality(
         type=mujoco.mjtEq.mjEQ_JOINT, name1="finger_left", name2="finger_right",
         objtype=mujoco.mjtObj.mjOBJ_JOINT, data=[0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0],
