@@ -53,9 +53,12 @@ def test_run_with_a_bad_config_is_a_clean_error(tmp_path, capsys):
 def test_run_records_a_video(tmp_path):
     import cv2
 
+    config = tmp_path / "short.toml"
+    config.write_text(open("configs/reach_umi_gripper.toml").read().replace("[run]", "[run]\nepisode_length_s = 2.0"))
     video = tmp_path / "ep.mp4"
-    assert main(["run", "configs/reach_umi_gripper.toml", "--episodes", "1", "--output", str(tmp_path),
-                 "--video", str(video)]) == 0
+    assert main(["run", str(config), "--episodes", "1", "--output", str(tmp_path), "--video", str(video)]) == 0
     cap = cv2.VideoCapture(str(video))
     frames = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
-    assert frames == pytest.approx(11.0 * 30, abs=2)
+    assert frames == pytest.approx(2.0 * 30, abs=2)
+    ok, frame = cap.read()
+    assert ok and frame.std() > 5.0  # a rendered scene, not a blank frame

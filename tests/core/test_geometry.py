@@ -28,10 +28,6 @@ TOL = 1e-9  # float64 round-off allowance for O(1) quantities
 unit_float = st.floats(-1.0, 1.0, allow_nan=False, allow_infinity=False)
 
 
-def _normalised(min_norm: float):
-    return lambda v: v / np.linalg.norm(v) if np.linalg.norm(v) > min_norm else None
-
-
 quats = (
     st.tuples(unit_float, unit_float, unit_float, unit_float)
     .map(np.array)
@@ -179,6 +175,8 @@ def test_rotvec_quat_round_trip(v):
     angle = np.linalg.norm(v)
     assert 0.0 <= np.linalg.norm(back) <= math.pi + 1e-12
     # relative accuracy also for tiny angles (no absolute-only tolerance hiding 1e-7 rad)
+    if angle > math.pi - 1e-12 and np.dot(back, v) < 0.0:  # a half turn: v and -v are the same
+        back = -back
     np.testing.assert_allclose(back, v, rtol=1e-9, atol=1e-15)
     assert abs(np.linalg.norm(back) - angle) <= 1e-9 * max(angle, 1e-6)
 
