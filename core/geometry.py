@@ -19,6 +19,7 @@ Every function is vectorised over leading dimensions and uses float64 numpy arra
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
 from core.errors import GeometryError
@@ -83,6 +84,11 @@ def quat_conjugate(q: np.ndarray) -> np.ndarray:
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """Rotation matrix ``(..., 3, 3)`` of a unit quaternion ``(..., 4)`` (normalised first)."""
+    q = np.asarray(q, dtype=np.float64)
+    if q.shape == (4,):  # single quaternion: MuJoCo's C routine (same wxyz convention)
+        out = np.empty(9)
+        mujoco.mju_quat2Mat(out, quat_normalize(q))
+        return out.reshape(3, 3)
     w, x, y, z = np.moveaxis(quat_normalize(q), -1, 0)
     return np.stack(
         [
@@ -97,6 +103,10 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
 def matrix_to_quat(R: np.ndarray) -> np.ndarray:
     """Unit quaternion (wxyz, w >= 0) of a rotation matrix, by Shepperd's method (vectorised)."""
     R = _as_array(R, (3, 3), "rotation matrix")
+    if R.shape == (3, 3) and np.all(np.isfinite(R)):  # single matrix: MuJoCo's C routine
+        out = np.empty(4)
+        mujoco.mju_mat2Quat(out, np.ascontiguousarray(R).reshape(9))
+        return out if out[0] >= 0.0 else -out
     r00, r11, r22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
     tr = r00 + r11 + r22
     # four candidate solutions; the one with the largest pivot is numerically best

@@ -47,6 +47,8 @@ class HandActuator(JointActuator):
         p0, q0 = model.qpos0[self.free_qpos : self.free_qpos + 3], model.qpos0[self.free_qpos + 3 : self.free_qpos + 7]
         self._T_world_base = geo.pose_to_transform(p0, q0)
         self.delay = CommandDelay(0.0)
+        self._target_of: JointCommand | None = None
+        self._T_target = self._T_world_base
 
     def T_world_base(self) -> np.ndarray:
         return self._T_world_base
@@ -75,7 +77,10 @@ class HandActuator(JointActuator):
         o = self.options
         d = self.data
         cmd: JointCommand = self.command
-        T_target = self._T_world_base @ q_to_pose(cmd.position)
+        if cmd is not self._target_of:  # the target pose changes at the control rate, not per step
+            self._target_of = cmd
+            self._T_target = self._T_world_base @ q_to_pose(cmd.position)
+        T_target = self._T_target
         p_tcp = d.site_xpos[self.tcp_id]
         R_tcp = d.site_xmat[self.tcp_id].reshape(3, 3)
         v = d.qvel[self.free_dof : self.free_dof + 3]  # world-frame linear velocity of the free body
