@@ -24,9 +24,9 @@ from core.errors import MobilizeError
 
 console = Console()
 
-#: command name -> module with ``add_subcommands(subparsers)`` (imported lazily)
-EXTRA_COMMANDS: dict[str, str] = {
-    "policy": "policies.umi_diffusion.commands",
+#: command group -> (module with ``add_subcommands(subparsers)``, help); imported only when used
+EXTRA_COMMANDS: dict[str, tuple[str, str]] = {
+    "policy": ("policies.umi_diffusion.commands", "inspect and convert UMI diffusion-policy checkpoints"),
 }
 
 
@@ -154,16 +154,12 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     run.add_argument("--video", help="also record episode 0 to this MP4 file")
     run.set_defaults(func=cmd_run)
 
-    # plugin-provided commands: imported only when used (or when asking for help)
-    wanted = (argv or [])[:1]
-    for name, module in EXTRA_COMMANDS.items():
-        if not wanted or wanted[0] in (name, "-h", "--help"):
-            try:
-                importlib.import_module(module).add_subcommands(sub)
-            except ImportError:
-                continue
-        else:
-            sub.add_parser(name, help=f"(see `mobilize {name} --help`)")
+    # plugin-provided command groups: their modules are imported only when the group is used
+    wanted = argv[0] if argv else None
+    for name, (module, help_text) in EXTRA_COMMANDS.items():
+        group = sub.add_parser(name, help=help_text)
+        if wanted == name:
+            importlib.import_module(module).add_subcommands(group.add_subparsers(dest=f"{name}_command", required=True))
     return parser
 
 
