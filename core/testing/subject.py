@@ -31,7 +31,8 @@ class Subject:
         embodiment = None
         task_name = None
         if entry.kind in ("controllers", "tasks"):
-            embodiment = compatible_embodiment(registry, entry.requires)
+            controller = entry.name if entry.kind == "controllers" else None
+            embodiment = compatible_embodiment(registry, entry.requires, controller, entry.plugin)
         if entry.kind == "policies":
             task_name = "reach"
         context = BuildContext(embodiment=embodiment, task_name=task_name, seed=0)
@@ -41,12 +42,22 @@ class Subject:
         return cls(entry, registry, instance, embodiment)
 
 
-def compatible_embodiment(registry: Registry, requires: frozenset[Capability]) -> Any:
-    """An embodiment instance from the registry that provides ``requires``."""
-    entries = registry.entries("embodiments")
-    ranked = sorted(entries, key=lambda e: PREFERRED_EMBODIMENTS.index(e.name) if e.name in PREFERRED_EMBODIMENTS else 99)
-    for entry in ranked:
-        if requires <= entry.capabilities:
-            return entry.build(entry.example_options, BuildContext())
+def compatible_embodiment(
+    registry: Registry, requires: frozenset[Capability], controller: str | None = None, plugin: str = ""
+) -> Any:
+    """An embodiment from the registry that provides ``requires``.
+
+    Preference: one whose default controller is ``controller``, then one from the same
+    ``plugin``, then the built-ins in :data:`PREFERRED_EMBODIMENTS` order.
+    """
+    candidates = [e for e in registry.entries("embodiments") if requires <= e.capabilities]
+    built = {e.name: e.build(e.example_options, BuildContext()) for e in candidates}
+
+    def rank(e) -> tuple[int, int, int]:
+        order = PREFERRED_EMBODIMENTS.index(e.name) if e.name in PREFERRED_EMBODIMENTS else 99
+        return (built[e.name].default_controller != controller, e.plugin != plugin, order)
+
+    for entry in sorted(candidates, key=rank):
+        return built[entry.name]
     names = ", ".join(sorted(c.value for c in requires))
     raise PluginError(f"no loaded embodiment provides {names}; install one to check this plugin")

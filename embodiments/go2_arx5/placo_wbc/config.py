@@ -1,0 +1,59 @@
+"""Options of the ``placo_wbc`` whole-body controller (Go2 + ARX5)."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class PlacoWbcOptions(BaseModel):
+    """Weights are dimensionless task weights of the IK's least-squares cost (position tasks in
+    m, orientation tasks in rad, joints in rad); distances in m, times in s, angles in rad."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    rate_hz: float = Field(50.0, gt=0.0, description="control rate [Hz] (facts: 50 Hz)")
+    motor_delay_s: float = Field(0.02, ge=0.0, description="motor latency to compensate [s]: the target is taken at now + this")
+    tcp_position_weight: float = Field(1.0, gt=0.0, description="TCP position task weight")
+    tcp_orientation_weight: float = Field(0.3, ge=0.0, description="TCP orientation task weight")
+    base_position_weight: float = Field(0.1, ge=0.0, description="pull of the base towards its place over the feet")
+    base_height_weight: float = Field(1.0, ge=0.0, description="pull of the base towards the standing height")
+    base_orientation_weight: float = Field(0.05, ge=0.0, description="pull of the base towards level, feet-aligned yaw")
+    leg_posture_weight: float = Field(1e-4, ge=0.0, description="pull of the leg joints towards the default pose")
+    arm_posture_weight: float = Field(1e-5, ge=0.0, description="pull of the arm joints towards the default pose")
+    regularization: float = Field(1e-4, gt=0.0, description="damping of the IK step (per rad or m of motion)")
+    leg_regularization: float = Field(
+        1e-3, gt=0.0, description="damping of leg joint steps: legs lean the body for reach, not for speed"
+    )
+    com_margin_m: float = Field(0.03, ge=0.0, description="CoM kept this far inside the support polygon [m]")
+    com_centering_weight: float = Field(
+        1.0, ge=0.0, description="pull of the CoM towards the support polygon's centroid (even foot loading)"
+    )
+    com_max_speed_m_s: float = Field(0.15, gt=0.0, description="fastest the CoM target moves [m/s]")
+    com_dcm: bool = Field(
+        True, description="constrain the divergent component of motion (CoM + CoM velocity / omega), not just the CoM"
+    )
+    tcp_max_speed_m_s: float = Field(1.0, gt=0.0, description="fastest the IK's TCP target may move [m/s]")
+    tcp_max_angular_speed_rad_s: float = Field(4.0, gt=0.0, description="fastest the IK's TCP target may turn [rad/s]")
+    velocity_limit_scale: float = Field(
+        0.8, gt=0.0, le=1.0, description="share of the arm's hardware joint velocity limits the IK may use"
+    )
+    leg_velocity_limit_rad_s: float = Field(
+        5.0, gt=0.0, description="leg joint speed the IK may use [rad/s] (hardware: 30 / 20; slower keeps feet planted)"
+    )
+    gravity_feedforward: bool = Field(True, description="send static contact-consistent gravity torques")
+    velocity_feedforward: bool = Field(True, description="send the IK joint velocity as the PD velocity target")
+    max_target_jump_m: float = Field(0.5, gt=0.0, description="hold when a target moves more than this in one step [m]")
+    min_base_height_m: float = Field(0.15, gt=0.0, description="fallen below this base height [m]")
+    max_base_tilt_rad: float = Field(0.8, gt=0.0, description="fallen beyond this base tilt from vertical [rad]")
+    ik_calf_min_rad: float = Field(-2.3, description="most folded knee the IK may command [rad] (hardware: -2.72)")
+    stand_up_s: float = Field(1.5, gt=0.0, description="duration of the stand-up routine from a crouch [s]")
+    stepping: bool = Field(False, description="crawl (one foot at a time) when the target leaves the reach (experimental)")
+    step_trigger_m: float = Field(0.25, gt=0.0, description="start stepping when the base should move this far [m]")
+    step_trigger_yaw_rad: float = Field(0.35, gt=0.0, description="or turn this much [rad]")
+    max_step_m: float = Field(0.12, gt=0.0, description="longest foot displacement of one step [m]")
+    max_step_yaw_rad: float = Field(0.2, gt=0.0, description="largest base turn per gait cycle [rad]")
+    step_height_m: float = Field(0.06, gt=0.0, description="swing foot apex above the ground [m]")
+    swing_s: float = Field(0.3, gt=0.0, description="duration of one foot swing [s]")
+    shift_s: float = Field(0.35, gt=0.0, description="time to move the CoM over the three stance feet before a swing [s]")
+    walking_tcp_weight_scale: float = Field(0.1, gt=0.0, le=1.0, description="TCP task weights are scaled by this while stepping")
+    reach_x_m: float = Field(0.45, description="TCP distance ahead of the base that stepping aims for [m]")

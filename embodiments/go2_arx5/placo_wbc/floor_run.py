@@ -1,0 +1,81 @@
+"""Closed-loop runs of ``placo_wbc`` on the floor scene (tests, benchmarks, examples).
+
+The world frame is the task frame; odometry is ground truth (no latency) unless a reading
+function is given. Physics at 200 Hz, the controller every ``round(1 / (rate_hz * dt))``
+steps; its preview is sampled from ``target(t) -> T_task_tcp (4, 4)`` at the controller's
+preview offsets.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from core import geometry as geo
+from core.values import JointCommand, OdometryReading, PreviewTargets
+from embodiments.go2_arx5.floor import FloorScene
+from embodiments.go2_arx5.placo_wbc.controller import PlacoWbc
+
+
+@dataclass
+class RunLog:
+    """Per controller step: time [s], target and TCP ``(4, 4)`` in the task frame, commands,
+    measured joints ``(18,)``, foot positions ``(4, 3)`` and base height [m]."""
+
+    t: list[float] = field(default_factory=list)
+    target: list[np.ndarray] = field(default_factory=list)
+    tcp: list[np.ndarray] = field(default_factory=list)
+    commands: list[JointCommand] = field(default_factory=list)
+    q: list[np.ndarray] = field(default_factory=list)
+    feet: list[np.ndarray] = field(default_factory=list)
+    base_height: list[float] = field(default_factory=list)
+
+    def position_errors(self) -> np.ndarray:
+        return np.array([np.linalg.norm(a[:3, 3] - b[:3, 3]) for a, b in zip(self.tcp, self.target)])
+
+    def orientation_errors(self) -> np.ndarray:
+        return np.array([float(geo.geodesic_angle(a[:3, :3], b[:3, :3])) for a, b in zip(self.tcp, self.target)])
+
+
+def ground_truth_odometry(scene: FloorScene, t: float) -> OdometryReading:
+    return OdometryReading(stamp=t, T_task_base=scene.actuator.T_world_base(), valid=True)
+
+
+def run(
+    scene: FloorScene,
+    controller: PlacoWbc,
+    target: Callable[[float], np.ndarray] | None,
+    duration_s: float,
+    gripper_width: float = 0.05,
+    odometry: Callable[[FloorScene, float], OdometryReading] = ground_truth_odometry,
+    log: RunLog | None = None,
+) -> RunLog:
+    """Run ``duration_s`` seconds; ``target`` None sends no preview. Returns the log."""
+    log = log if log is not None else RunLog()
+    dt = scene.model.opt.timestep
+    decimation = max(1, round(1.0 / (controller.rate_hz * dt)))
+    foot_sites = [scene.model.site(f).id for f in scene.embodiment.foot_frames]
+    if scene.data.time == 0.0:
+        controller.reset(scene.actuator.read_state(0.0))
+    for i in range(round(duration_s / dt)):
+        if i % decimation == 0:
+            t = scene.data.time
+            state = scene.actuator.read_state(t)
+            preview = None
+            if target is not None:
+                times = t + controller.preview_offsets
+                T = np.stack([target(tt) for tt in times])
+                preview = PreviewTargets(now=t, times=times, T_task_tcp=T, gripper_width=np.full(len(times), gripper_width))
+            cmd = controller.step(state, odometry(scene, t), preview)
+            scene.actuator.set_command(cmd)
+            log.t.append(t)
+            log.target.append(target(t) if target is not None else np.full((4, 4), np.nan))
+            log.tcp.append(scene.actuator.T_world_tcp())
+            log.commands.append(cmd)
+            log.q.append(state.q)
+            log.feet.append(scene.data.site_xpos[foot_sites].copy())
+            log.base_height.append(state.base_height)
+        scene.step()
+    return log

@@ -1,0 +1,165 @@
+"""A static crawl: one foot at a time, the CoM kept over the other three.
+
+The gait works in the IK world ``W`` on the foot *anchors* ``(4, 3)`` (sphere centres, legs FL,
+FR, RL, RR). Its *feet frame* is the centroid of the anchors with the yaw of the rear-to-front
+direction; the base reference (height, level, yaw) is the default standing pose placed in
+that frame, so as the feet move the body follows.
+
+When the base should be somewhere else (``goal``: x, y [m], yaw [rad] of the feet frame) by
+more than ``step_trigger_m`` / ``step_trigger_yaw_rad``, a cycle starts: the new feet frame is
+the current one moved towards the goal by at most ``max_step_m`` / ``max_step_yaw_rad``;
+footholds are the standing-pose feet in it. Legs go RL, FL, RR, FR. Each leg first shifts:
+the support polygon is still all four feet and the CoM target becomes the centroid of the
+other three; after at least ``shift_s`` and once the IK's CoM is inside that triangle by the
+margin, the swing starts: the polygon is the triangle and the foot follows a
+``step_height_m`` arc for ``swing_s`` (``sin^2`` height profile, smoothstep along the ground:
+zero velocity at lift-off and touchdown) onto its foothold, where it becomes the new anchor.
+
+Status: experimental (``stepping`` is off by default). On the MuJoCo floor scene with the soft
+leg PD (kp 40) one cycle with the default timings completes (about 7 cm of base travel per
+cycle of about 3 s, tilt under 10 deg); faster settings (longer steps, faster CoM shifts) tip
+the robot over. A learned or dynamic (MPC) gait is what pushing over 80-120 cm really needs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from core import geometry as geo
+from embodiments.go2_arx5.placo_wbc.config import PlacoWbcOptions
+
+SWING_ORDER = (2, 0, 3, 1)  # RL, FL, RR, FR
+
+
+def feet_frame(anchors: np.ndarray) -> tuple[np.ndarray, float]:
+    """Centroid ``(2,)`` [m] and yaw [rad] of four foot positions ``(4, 3)`` (FL, FR, RL, RR)."""
+    front = 0.5 * (anchors[0, :2] + anchors[1, :2])
+    rear = 0.5 * (anchors[2, :2] + anchors[3, :2])
+    d = front - rear
+    return anchors[:, :2].mean(axis=0), float(np.arctan2(d[1], d[0]))
+
+
+def inside(point: np.ndarray, polygon: np.ndarray, margin: float) -> bool:
+    """Whether ``point`` ``(2,)`` lies inside the convex ``polygon`` ``(k, 2)`` by ``margin`` [m]."""
+    c = polygon.mean(axis=0)
+    order = np.argsort(np.arctan2(polygon[:, 1] - c[1], polygon[:, 0] - c[0]))  # counter-clockwise
+    ring = polygon[order]
+    for a, b in zip(ring, np.roll(ring, -1, axis=0)):
+        edge = b - a
+        normal = np.array([edge[1], -edge[0]]) / np.linalg.norm(edge)  # outward for CCW order
+        if (point - a) @ normal > -margin:
+            return False
+    return True
+
+
+def _wrap(angle: float) -> float:
+    return float((angle + np.pi) % (2.0 * np.pi) - np.pi)
+
+
+class CrawlGait:
+    """The crawl of the module docstring. ``T_floor_base`` and ``feet_floor`` ``(4, 3)`` describe
+    the default standing pose (base and foot centres on a floor at ``z = 0``)."""
+
+    def __init__(self, options: PlacoWbcOptions, T_floor_base: np.ndarray, feet_floor: np.ndarray, com_floor: np.ndarray) -> None:
+        self.options = options
+        c0, yaw0 = feet_frame(feet_floor)
+        T_feet0 = geo.make_transform(geo.yaw_rotation(yaw0), np.array([c0[0], c0[1], 0.0]))
+        self.T_feet_base = geo.relative_transform(T_feet0, T_floor_base)  #: base in the feet frame
+        self.feet_in_frame = geo.transform_points(geo.invert_transform(T_feet0), feet_floor)  # (4, 3)
+        self.com_in_frame = geo.transform_points(geo.invert_transform(T_feet0), com_floor)  #: default-pose CoM
+        self.anchors = np.zeros((4, 3))
+        self.stance = np.ones(4, dtype=bool)  #: feet on the ground (for the base estimate)
+        self.phase = "idle"  #: "idle", "shift" or "swing"
+        self.leg = -1  #: leg being moved (index in FL, FR, RL, RR) or -1
+        self._order: list[int] = []
+        self._footholds = np.zeros((4, 3))
+        self._t_phase = 0.0
+        self.steps_taken = 0
+
+    def reset(self, anchors: np.ndarray) -> None:
+        self.anchors = np.array(anchors, dtype=np.float64)
+        self.stance[:] = True
+        self.phase, self.leg, self._order = "idle", -1, []
+        self.steps_taken = 0
+
+    @property
+    def walking(self) -> bool:
+        return self.phase != "idle"
+
+    def T_W_feet(self, anchors: np.ndarray | None = None) -> np.ndarray:
+        c, yaw = feet_frame(self.anchors if anchors is None else anchors)
+        return geo.make_transform(
+            geo.yaw_rotation(yaw), np.array([c[0], c[1], self.anchors[:, 2].mean() - self.feet_in_frame[:, 2].mean()])
+        )
+
+    def base_reference(self) -> np.ndarray:
+        """``T_W_base`` of the default stance over the current anchors (the base task's target)."""
+        return self.T_W_feet() @ self.T_feet_base
+
+    def com_reference(self) -> np.ndarray:
+        """CoM target ``(2,)`` in ``W``: where the default pose puts it over the four anchors, or
+        the centroid of the three stance feet while a leg is being moved."""
+        if self.phase != "idle":
+            return np.delete(self.anchors[:, :2], self.leg, axis=0).mean(axis=0)
+        return geo.transform_points(self.T_W_feet(), self.com_in_frame)[:2]
+
+    def update(
+        self, dt: float, goal: tuple[float, float, float] | None, com_xy: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Advance by ``dt`` [s] towards ``goal`` (feet-frame x, y, yaw in ``W``, or None to stay);
+        ``com_xy`` ``(2,)`` is the IK's CoM (a swing starts only once it is over the other feet).
+
+        Returns the foot targets ``(4, 3)``, the support polygon feet ``(k, 2)`` (all four until
+        the foot lifts) and the CoM target ``(2,)`` for the IK.
+        """
+        o = self.options
+        if self.phase == "idle" and goal is not None and o.stepping:
+            c, yaw = feet_frame(self.anchors)
+            d = np.asarray(goal[:2]) - c
+            dyaw = _wrap(goal[2] - yaw)
+            if np.linalg.norm(d) > o.step_trigger_m or abs(dyaw) > o.step_trigger_yaw_rad:
+                self._start_cycle(c, yaw, d, dyaw)
+        targets = self.anchors.copy()
+        if self.phase == "shift":
+            self._t_phase += dt
+            triangle = np.delete(self.anchors[:, :2], self.leg, axis=0)
+            if self._t_phase >= o.shift_s and inside(com_xy, triangle, o.com_margin_m):
+                self.phase, self._t_phase = "swing", 0.0
+                self.stance[self.leg] = False
+        elif self.phase == "swing":
+            self._t_phase += dt
+            s = min(self._t_phase / o.swing_s, 1.0)
+            p0, p1 = self.anchors[self.leg], self._footholds[self.leg]
+            foot = p0 + (p1 - p0) * (3.0 * s * s - 2.0 * s**3)
+            foot[2] += o.step_height_m * np.sin(np.pi * s) ** 2
+            targets[self.leg] = foot
+            if s >= 1.0:
+                self._touch_down()
+                targets = self.anchors.copy()
+        polygon = self.anchors[self.stance, :2]
+        return targets, polygon, self.com_reference()
+
+    def _start_cycle(self, c: np.ndarray, yaw: float, d: np.ndarray, dyaw: float) -> None:
+        o = self.options
+        n = np.linalg.norm(d)
+        step = d * min(1.0, o.max_step_m / n) if n > 1e-9 else np.zeros(2)
+        turn = float(np.clip(dyaw, -o.max_step_yaw_rad, o.max_step_yaw_rad))
+        T_new = geo.make_transform(geo.yaw_rotation(yaw + turn), np.array([c[0] + step[0], c[1] + step[1], 0.0]))
+        footholds = geo.transform_points(T_new, self.feet_in_frame)
+        footholds[:, 2] = self.anchors[:, 2]  # flat ground: keep each foot's height
+        self._footholds = footholds
+        self._order = list(SWING_ORDER)
+        self._next_leg()
+
+    def _next_leg(self) -> None:
+        if not self._order:
+            self.phase, self.leg = "idle", -1
+            return
+        self.leg = self._order.pop(0)
+        self.phase, self._t_phase = "shift", 0.0
+
+    def _touch_down(self) -> None:
+        self.anchors[self.leg] = self._footholds[self.leg]
+        self.stance[self.leg] = True
+        self.steps_taken += 1
+        self._next_leg()

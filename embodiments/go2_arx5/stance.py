@@ -1,0 +1,44 @@
+"""Where the base stands when all four feet touch a flat floor, from the kinematics.
+
+For joint angles ``q`` the four foot-sphere centres ``p_i`` in the base frame are fitted with a
+plane ``z = a x + b y + c`` (least squares; exact for the symmetric default pose). The floor is
+that plane moved by the foot radius away from the base; the base is then rotated so that the
+plane normal is the floor's +z (no yaw) and lifted to touch. The base origin sits above the
+floor frame's origin.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from core import geometry as geo
+from embodiments.go2_arx5 import description as desc
+from embodiments.go2_arx5 import pinocchio_model as pm
+
+
+def foot_positions_in_base(model: pin.Model, q_joints: np.ndarray) -> np.ndarray:
+    """Foot sphere centres ``(4, 3)`` [m] in the base frame, legs FL, FR, RL, RR."""
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, pm.configuration(np.eye(4), q_joints))
+    return np.array([data.oMf[model.getFrameId(f)].translation for f in desc.foot_frames()])
+
+
+def standing_base_transform(model: pin.Model, q_joints: np.ndarray) -> np.ndarray:
+    """``T_floor_base`` ``(4, 4)``: the base pose with every foot sphere on the floor ``z = 0``."""
+    feet = foot_positions_in_base(model, q_joints)
+    A = np.column_stack([feet[:, 0], feet[:, 1], np.ones(4)])
+    a, b, c = np.linalg.lstsq(A, feet[:, 2], rcond=None)[0]
+    n = np.array([-a, -b, 1.0]) / np.linalg.norm([-a, -b, 1.0])  # centres-plane normal, base frame
+    dist = -c * n[2]  # distance from the base origin down to the centres plane along n
+    return geo.make_transform(rotation_to_vertical(n), np.array([0.0, 0.0, dist + desc.FOOT_RADIUS]))
+
+
+def rotation_to_vertical(up: np.ndarray) -> np.ndarray:
+    """The smallest rotation ``R`` (no yaw about the result) with ``R @ up = (0, 0, 1)``."""
+    up = np.asarray(up, float) / np.linalg.norm(up)
+    axis = np.cross(up, [0.0, 0.0, 1.0])
+    s = np.linalg.norm(axis)
+    if s < 1e-12:
+        return np.eye(3) if up[2] > 0.0 else geo.rotvec_to_matrix([np.pi, 0.0, 0.0])
+    return geo.rotvec_to_matrix(axis / s * np.arctan2(s, up[2]))

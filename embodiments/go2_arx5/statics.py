@@ -1,0 +1,38 @@
+"""Static torques that hold the robot still on its feet (gravity compensation with contacts).
+
+In static equilibrium ``g(q) = S^T tau + Jc(q)^T f``: ``g`` ``(24,)`` the generalized gravity,
+``Jc`` ``(3k, 24)`` the world-aligned linear Jacobians of the ``k`` feet in contact, ``f``
+``(3k,)`` the foot forces. The six floating-base rows fix ``f`` up to the null space; the
+weighted least-norm solution (horizontal components weighted :data:`HORIZONTAL_WEIGHT` times
+more, so the forces stay near vertical) gives the joint torques ``tau = g_j - Jc_j^T f``
+``(18,)`` in the controller order. Forces act at the foot sphere centres (the contact point is
+one radius lower; that changes the torques only through horizontal forces, which are small).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from embodiments.go2_arx5.pinocchio_model import NV_BASE
+
+HORIZONTAL_WEIGHT = 10.0
+
+
+def contact_jacobian(model: pin.Model, data: pin.Data, q: np.ndarray, frame_ids: list[int]) -> np.ndarray:
+    """Stacked world-aligned linear Jacobians ``(3k, nv)`` of the frames (kinematics refreshed)."""
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    return np.vstack([pin.getFrameJacobian(model, data, f, pin.LOCAL_WORLD_ALIGNED)[:3] for f in frame_ids])
+
+
+def standing_torques(model: pin.Model, data: pin.Data, q: np.ndarray, frame_ids: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """``(tau (18,), f (3k,))``: joint torques [N m] and foot forces [N] holding ``q`` static."""
+    g = pin.computeGeneralizedGravity(model, data, q)
+    Jc = contact_jacobian(model, data, q, frame_ids)
+    A = Jc[:, :NV_BASE].T  # (6, 3k): base rows of Jc^T
+    w_inv = np.tile([1.0 / HORIZONTAL_WEIGHT, 1.0 / HORIZONTAL_WEIGHT, 1.0], len(frame_ids))
+    AW = A * w_inv
+    f = w_inv * (A.T @ np.linalg.solve(AW @ A.T, g[:NV_BASE]))
+    tau = g[NV_BASE:] - Jc[:, NV_BASE:].T @ f
+    return tau, f

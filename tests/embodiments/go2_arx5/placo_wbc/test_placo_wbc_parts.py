@@ -1,0 +1,133 @@
+"""The building blocks of placo_wbc: reference governor, support polygon, leg odometry, IK."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from core import geometry as geo
+from embodiments.go2_arx5 import pinocchio_model as pm
+from embodiments.go2_arx5.embodiment import Go2Arx5
+from embodiments.go2_arx5.placo_wbc.config import PlacoWbcOptions
+from embodiments.go2_arx5.placo_wbc.estimator import LegOdometry, level_rotation, task_in_world
+from embodiments.go2_arx5.placo_wbc.gait import feet_frame
+from embodiments.go2_arx5.placo_wbc.ik import WholeBodyIK, clockwise
+from embodiments.go2_arx5.placo_wbc.reference import rate_limited
+
+E = Go2Arx5()
+
+vectors = st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3).map(np.array)
+poses = st.tuples(vectors, vectors).map(lambda pv: geo.make_transform(geo.rotvec_to_matrix(pv[1] * 3.0), pv[0]))
+
+
+@given(a=poses, b=poses, step=st.floats(0.001, 0.5), turn=st.floats(0.001, 1.0))
+def test_rate_limited_reference_moves_at_most_one_step_towards_the_target(a, b, step, turn):
+    T = rate_limited(a, b, step, turn)
+    assert geo.is_rigid(T)
+    dist = np.linalg.norm(b[:3, 3] - a[:3, 3])
+    moved = np.linalg.norm(T[:3, 3] - a[:3, 3])
+    assert moved <= step + 1e-9
+    assert np.linalg.norm(b[:3, 3] - T[:3, 3]) <= max(dist - step, 0.0) + 1e-9  # straight towards it
+    assert geo.geodesic_angle(a[:3, :3], T[:3, :3]) <= turn + 1e-6
+    if dist <= step and geo.geodesic_angle(a[:3, :3], b[:3, :3]) <= turn:
+        np.testing.assert_allclose(T, b, atol=1e-12)
+
+
+@given(points=st.lists(st.tuples(st.floats(-1, 1), st.floats(-1, 1)), min_size=3, max_size=4, unique=True))
+def test_support_polygon_is_sorted_clockwise(points):
+    p = np.array(points)
+    if np.linalg.matrix_rank(p[1:] - p[0]) < 2:
+        return  # collinear: no polygon
+    poly = np.array(clockwise(p))
+    c = p.mean(axis=0)
+    angles = np.unwrap(np.arctan2(poly[:, 1] - c[1], poly[:, 0] - c[0]))
+    assert np.all(np.diff(angles) <= 1e-12)  # decreasing angle = clockwise
+    assert sorted(map(tuple, poly)) == sorted(map(tuple, p))
+
+
+joint_configs = st.lists(st.floats(-0.15, 0.15), min_size=18, max_size=18).map(
+    lambda d: E.default_joint_positions() + np.array(d)
+)
+
+
+@settings(max_examples=30)
+@given(T_W_base=poses, q=joint_configs, drop=st.integers(-1, 3))
+def test_leg_odometry_recovers_the_base_pose_from_the_stance_feet(T_W_base, q, drop):
+    model = E.pinocchio_model()
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, pm.configuration(T_W_base, q))
+    anchors = np.array([data.oMf[model.getFrameId(f)].translation for f in E.foot_frames])
+    stance = np.ones(4, dtype=bool)
+    if drop >= 0:
+        stance[drop] = False  # one foot swinging: three points still fix the pose
+        anchors[drop] += 0.3
+    odo = LegOdometry(model, E.foot_frames)
+    T = odo.update(1.0, q, anchors, stance)
+    np.testing.assert_allclose(T, T_W_base, atol=1e-9)
+    np.testing.assert_allclose(odo.at(0.9), T)
+
+
+@given(T_W_base=poses, T_task_base=poses)
+def test_task_frame_maps_targets_consistently(T_W_base, T_task_base):
+    T_W_task = task_in_world(T_W_base, T_task_base)
+    np.testing.assert_allclose(T_W_task @ T_task_base, T_W_base, atol=1e-12)
+
+
+@given(v=vectors.filter(lambda v: np.linalg.norm(v[:2]) < 0.9 and v[2] > 0.1))
+def test_level_rotation_matches_the_measured_gravity(v):
+    g = -v / np.linalg.norm(v)  # gravity seen in the base frame
+    R = level_rotation(g)
+    np.testing.assert_allclose(R.T @ [0.0, 0.0, -1.0], g, atol=1e-12)
+
+
+def test_feet_frame_of_the_default_stance():
+    T = E.standing_base_transform()
+    model = E.pinocchio_model()
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, pm.configuration(T, E.default_joint_positions()))
+    feet = np.array([data.oMf[model.getFrameId(f)].translation for f in E.foot_frames])
+    c, yaw = feet_frame(feet)
+    assert abs(yaw) < 1e-9 and abs(c[1]) < 1e-3 and -0.06 < c[0] < -0.03
+
+
+def test_ik_keeps_feet_and_com_and_reaches_with_the_whole_body():
+    options = PlacoWbcOptions()
+    ik = WholeBodyIK(E, options)
+    ik.set_configuration(pm.configuration(E.standing_base_transform(), E.default_joint_positions()))
+    feet = np.array([ik.frame(f)[:3, 3] for f in E.foot_frames])
+    ik.set_feet(feet)
+    ik.set_support(feet[:, :2], ik.com_world()[:2])
+    ik.set_base_reference(ik.frame("base"))
+    target = ik.frame("tcp")
+    target[:3, 3] += [0.1, 0.05, -0.05]
+    ik.set_tcp_target(target)
+    lo, hi = E.joint_limits()
+    for _ in range(100):
+        q = ik.solve()
+        assert np.all(q[7:] >= lo - 1e-6) and np.all(q[7:] <= hi + 1e-6)
+    assert np.linalg.norm(ik.frame("tcp")[:3, 3] - target[:3, 3]) < 2e-3
+    assert geo.geodesic_angle(ik.frame("tcp")[:3, :3], target[:3, :3]) < np.radians(1.0)
+    for f, p in zip(E.foot_frames, feet):
+        np.testing.assert_allclose(ik.frame(f)[:3, 3], p, atol=1e-6)
+    # the CoM stays inside the support rectangle by at least the margin
+    c = ik.com_world()
+    assert feet[2:, 0].max() + options.com_margin_m <= c[0] <= feet[:2, 0].min() - options.com_margin_m
+    assert feet[[1, 3], 1].max() + options.com_margin_m <= c[1] <= feet[[0, 2], 1].min() - options.com_margin_m
+
+
+def test_ik_com_constraint_is_hard():
+    ik = WholeBodyIK(E, PlacoWbcOptions(com_dcm=False, com_centering_weight=0.0))
+    ik.set_configuration(pm.configuration(E.standing_base_transform(), E.default_joint_positions()))
+    feet = np.array([ik.frame(f)[:3, 3] for f in E.foot_frames])
+    ik.set_feet(feet)
+    square = np.array([[-0.05, -0.05], [0.05, -0.05], [0.05, 0.05], [-0.05, 0.05]])
+    ik.set_support(square, np.zeros(2))
+    ik.set_base_reference(ik.frame("base"))
+    target = ik.frame("tcp")
+    target[0, 3] += 0.6  # pulls the CoM forward
+    ik.set_tcp_target(target)
+    for _ in range(100):
+        ik.solve()
+    assert ik.com_world()[0] <= 0.05 - 0.03 + 1e-6  # front edge minus the margin

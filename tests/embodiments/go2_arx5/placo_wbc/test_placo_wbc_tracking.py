@@ -1,0 +1,83 @@
+"""placo_wbc in closed loop on the floor scene: tracking, planted feet, limits, delay compensation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from embodiments.go2_arx5.floor import floor_scene
+from embodiments.go2_arx5.placo_wbc.config import PlacoWbcOptions
+from embodiments.go2_arx5.placo_wbc.controller import PlacoWbc
+from embodiments.go2_arx5.placo_wbc.floor_run import run
+
+CONTROL_HZ = 50
+
+
+def _run(target_offset, duration_s, options=None):
+    scene = floor_scene()
+    controller = PlacoWbc(options, embodiment=scene.embodiment)
+    T0 = scene.actuator.T_world_tcp()
+
+    def target(t):
+        T = T0.copy()
+        T[:3, 3] += target_offset(t)
+        return T
+
+    return scene, controller, run(scene, controller, target, duration_s)
+
+
+def _circle_xz(radius=0.1, period=4.0):
+    w = 2.0 * np.pi / period
+    return lambda t: np.array([radius * (1.0 - np.cos(w * t)), 0.0, radius * np.sin(w * t)])
+
+
+def _foot_slide(log) -> float:
+    feet = np.array(log.feet)
+    return float(np.linalg.norm(feet - feet[0], axis=2).max())
+
+
+def _assert_within_limits(scene, log):
+    lo, hi = scene.embodiment.joint_limits()
+    cmd = np.array([c.position for c in log.commands])
+    assert np.all(cmd >= lo - 1e-9) and np.all(cmd <= hi + 1e-9)
+    q = np.array(log.q)
+    assert np.all(q >= lo - 0.01) and np.all(q <= hi + 0.01)  # MuJoCo limits are soft: 10 mrad
+    for c in log.commands:
+        assert np.all(np.isfinite(c.position)) and np.all(np.isfinite(c.velocity)) and np.all(np.isfinite(c.torque))
+
+
+def test_static_target_10_cm_ahead():
+    scene, controller, log = _run(lambda t: np.array([0.10, 0.0, 0.0]), 3.0)
+    pos, orn = log.position_errors(), np.degrees(log.orientation_errors())
+    assert not any(c.hold for c in log.commands), controller.last_hold_reason
+    assert pos[-25:].max() < 0.01  # last 0.5 s within 1 cm (measured about 0.3 cm)
+    assert orn[-25:].max() < 2.0
+    assert _foot_slide(log) < 0.01
+    assert min(log.base_height) > 0.25
+    _assert_within_limits(scene, log)
+
+
+def test_slow_circle():
+    scene, controller, log = _run(_circle_xz(), 5.0)
+    pos, orn = log.position_errors()[CONTROL_HZ:], np.degrees(log.orientation_errors())[CONTROL_HZ:]
+    assert not any(c.hold for c in log.commands), controller.last_hold_reason
+    assert pos.mean() < 0.01 and pos.max() < 0.02  # measured about 0.34 / 0.71 cm
+    assert orn.mean() < 1.5 and orn.max() < 3.0
+    assert _foot_slide(log) < 0.01
+    _assert_within_limits(scene, log)
+
+
+def test_previewing_the_motor_delay_reduces_the_tracking_error():
+    errors = {}
+    for delay in (0.0, 0.02):
+        _, _, log = _run(_circle_xz(), 5.0, PlacoWbcOptions(motor_delay_s=delay))
+        errors[delay] = log.position_errors()[CONTROL_HZ:].mean()
+    assert errors[0.02] < 0.8 * errors[0.0], errors
+
+
+def test_feedforward_and_velocity_targets_are_sent():
+    scene, controller, log = _run(_circle_xz(), 1.0)
+    cmd = log.commands[-1]
+    assert np.abs(cmd.torque[:12]).max() > 1.0  # static leg torques [N m]
+    assert np.abs(cmd.velocity[12:]).max() > 0.01  # the arm moves along the circle [rad/s]
+    assert controller.preview_offsets[-1] == pytest.approx(0.02)

@@ -1,0 +1,136 @@
+"""The Go2 + ARX5 in MuJoCo: standing under PD, torque clips, motor delay, gripper, registration."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from core import geometry as geo
+from core.capabilities import Capability
+from core.values import JointCommand
+from embodiments.go2_arx5 import pinocchio_model as pm
+from embodiments.go2_arx5 import statics
+from embodiments.go2_arx5.config import Go2Arx5Options
+from embodiments.go2_arx5.embodiment import Go2Arx5
+from embodiments.go2_arx5.floor import base_tilt, floor_scene
+
+N = 18
+STEPS_2S = 400  # 2 s at 200 Hz
+
+
+def _hold(scene, torque=None, steps=STEPS_2S):
+    q0 = scene.embodiment.default_joint_positions()
+    tau = np.zeros(N) if torque is None else torque
+    scene.actuator.set_command(JointCommand(scene.data.time, q0, np.zeros(N), tau, 0.05))
+    heights = []
+    base = scene.model.body("base").id
+    tilt = 0.0
+    for _ in range(steps):
+        scene.step()
+        heights.append(scene.data.xpos[base][2])
+        tilt = max(tilt, base_tilt(scene.data, base))
+    return np.array(heights), tilt
+
+
+def test_stands_for_two_seconds_under_pd_alone():
+    scene = floor_scene()
+    heights, tilt = _hold(scene)
+    nominal = scene.embodiment.nominal_base_height()
+    assert np.all(np.isfinite(scene.data.qpos)) and np.all(np.isfinite(scene.data.qvel))
+    # kp 40 on the legs sags under 18.9 kg: the base settles about 5 cm low but stays up
+    assert heights.min() > nominal - 0.07
+    assert abs(heights[-1] - heights[-50]) < 1e-3  # settled
+    assert tilt < np.radians(10.0)
+
+
+def test_stands_at_nominal_height_with_static_feedforward():
+    scene = floor_scene()
+    e = scene.embodiment
+    model = e.pinocchio_model()
+    q = pm.configuration(e.standing_base_transform(), e.default_joint_positions())
+    tau_ff, f = statics.standing_torques(model, model.createData(), q, [model.getFrameId(n) for n in e.foot_frames])
+    assert f.reshape(4, 3).sum(axis=0) == pytest.approx([0.0, 0.0, 18.877 * 9.81], abs=1e-6)
+    heights, tilt = _hold(scene, tau_ff)
+    assert abs(heights[-1] - e.nominal_base_height()) < 0.01
+    state = scene.actuator.read_state(scene.data.time)
+    assert np.abs(state.q - e.default_joint_positions()).max() < 0.02
+    # MuJoCo's settled actuator torques are the static ones the model predicts
+    assert np.abs(scene.actuator.last_torque - tau_ff).max() < 0.5
+    assert state.T_base_tcp[:3, 3] == pytest.approx([0.39, 0.0, 0.44], abs=0.01)
+
+
+def test_torques_are_clipped_to_the_published_limits():
+    scene = floor_scene(Go2Arx5(Go2Arx5Options(motor_delay_s=0.0)))
+    e = scene.embodiment
+    hi = e.joint_limits()[1]
+    scene.actuator.set_command(JointCommand(0.0, hi, np.full(N, 50.0), np.full(N, 100.0), 0.05))
+    for _ in range(40):
+        scene.step()
+        tau = scene.data.ctrl[scene.actuator.ctrl_adr]
+        assert np.all(np.abs(tau) <= e.torque_clip + 1e-12)
+        np.testing.assert_allclose(np.abs(scene.actuator.last_torque), e.torque_clip)  # saturated
+        np.testing.assert_allclose(scene.data.qfrc_actuator[scene.actuator.dof_adr], tau, atol=1e-9)
+
+
+@pytest.mark.parametrize("delay", [0.02, 0.0])
+def test_commands_take_effect_after_the_motor_delay(delay):
+    e = Go2Arx5(Go2Arx5Options(motor_delay_s=delay))
+    scene = floor_scene(e)
+    q0 = e.default_joint_positions()
+    scene.actuator.set_command(JointCommand(scene.data.time, q0, np.zeros(N), np.zeros(N), 0.05))
+    scene.step()
+    ff = np.zeros(N)
+    ff[0] = 3.0  # N m on FL hip
+    t_cmd = scene.data.time
+    scene.actuator.set_command(JointCommand(t_cmd, q0, np.zeros(N), ff, 0.05))
+    applied = []
+    for _ in range(8):
+        q = scene.data.qpos[scene.actuator.qpos_adr]
+        qd = scene.data.qvel[scene.actuator.dof_adr]
+        pd = e.kp[0] * (q0[0] - q[0]) - e.kd[0] * qd[0]
+        t = scene.data.time
+        scene.step()
+        applied.append((t - t_cmd, scene.actuator.last_torque[0] - pd))
+    for dt, extra in applied:
+        assert extra == pytest.approx(3.0 if dt >= delay - 1e-9 else 0.0, abs=1e-9), dt
+
+
+def test_gripper_follows_the_width_command():
+    scene = floor_scene(gripper_width=0.02)
+    q0 = scene.embodiment.default_joint_positions()
+    scene.actuator.set_command(JointCommand(0.0, q0, np.zeros(N), np.zeros(N), 0.08))
+    for _ in range(200):
+        scene.step()
+    assert scene.actuator.read_state(scene.data.time).gripper_width == pytest.approx(0.08, abs=0.005)
+
+
+def test_state_readout_of_the_floating_base():
+    scene = floor_scene()
+    state = scene.actuator.read_state(0.0)
+    T = scene.embodiment.standing_base_transform()
+    assert state.base_height == pytest.approx(T[2, 3], abs=1e-9)
+    np.testing.assert_allclose(state.gravity_base, T[:3, :3].T @ [0.0, 0.0, -1.0], atol=1e-9)
+    assert geo.is_rigid(state.T_base_tcp)
+
+
+def test_options_forbid_unknown_fields_and_override_gains():
+    with pytest.raises(ValidationError):
+        Go2Arx5Options(motor_delay=0.02)
+    e = Go2Arx5(Go2Arx5Options(leg_kp=30.0, arm_kd=(1, 1, 1, 1, 1, 0.3)))
+    assert np.all(e.kp[:12] == 30.0) and e.kp[12] == 100.0 and e.kd[17] == 0.3
+
+
+def test_registers_as_go2_arx5():
+    from embodiments import go2_arx5
+
+    entries = []
+    go2_arx5.register_embodiments(register=lambda **kw: entries.append(kw))
+    (entry,) = entries
+    assert entry["name"] == "go2_arx5" and entry["options"] is Go2Arx5Options
+    module, attr = entry["factory"].split(":")
+    cls = getattr(__import__(module, fromlist=[attr]), attr)
+    robot = cls(Go2Arx5Options(), None)
+    assert robot.capabilities == entry["capabilities"]
+    assert {Capability.LEGGED, Capability.MOBILE_BASE, Capability.GRIPPER, Capability.WRIST_CAMERA} <= robot.capabilities
+    assert robot.default_controller == "placo_wbc"
