@@ -19,7 +19,7 @@ from core.registry import default_registry
 from core.runtime.run import run_episodes
 
 ROOT = Path(__file__).resolve().parent.parent
-DEMO_CONFIGS = ("configs/reach_umi_gripper.toml", "configs/reach_ur5e.toml")
+DEMO_CONFIGS = ("configs/reach_umi_gripper.toml", "configs/reach_ur5e.toml", "configs/reach_go2_arx5.toml")
 EPISODES = 3
 
 
