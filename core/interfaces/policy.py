@@ -5,6 +5,9 @@ Invariants (checked by :mod:`core.testing.policy`):
 * ``rate_hz`` (1-12 Hz) is how often the runtime calls ``predict``.
 * ``observation_spec`` says which cameras (and image size) and whether privileged task state
   is needed; the runtime only renders what is asked for.
+* with ``observation_period_s`` set, the runtime also calls ``observe(obs)`` at that period
+  (rendering the cameras each time), so a policy can keep an observation history at its own
+  rate (UMI: 2 steps ~50 ms apart) while ``predict`` runs at ``rate_hz``;
 * ``predict(obs)`` returns a :class:`~core.trajectory.Trajectory` with timestamps on the run's
   clock, starting no earlier than ``obs.t``, either in the ``"task"`` frame or in the
   ``"tcp"`` frame (relative to the TCP pose ``obs.T_task_tcp`` at ``obs.t``), with gripper
@@ -33,9 +36,14 @@ class TrajectoryPolicy(ABC):
 
     rate_hz: float = 5.0
     observation_spec: ObservationSpec = ObservationSpec()
+    #: period [s] of ``observe`` calls between predictions; ``None``: observations only at predict
+    observation_period_s: float | None = None
 
     def reset(self, seed: int) -> None:
         """Start a new episode (scripted experts clear their plan, diffusion models reseed)."""
+
+    def observe(self, obs: Observation) -> None:
+        """An observation between predictions (only when ``observation_period_s`` is set)."""
 
     @abstractmethod
     def predict(self, obs: Observation) -> Trajectory:

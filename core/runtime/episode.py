@@ -157,6 +157,8 @@ class Episode:
         length = s.episode_length_s or p.task.episode_length_s
         n_ticks = int(round(length / self.clock.dt))
         policy_schedule = Schedule(p.policy.rate_hz)
+        period = p.policy.observation_period_s
+        observe_schedule = Schedule(1.0 / period) if period else None
         control_schedule = Schedule(p.controller.rate_hz)
         log = EpisodeLog(s.log_path, p.embodiment.joint_names, s.log_images) if s.log_path else None
         termination = "time_limit"
@@ -166,7 +168,13 @@ class Episode:
                 t = self.clock.now
                 p.odometry.observe(t, self.true_T_task_base())
                 state = None
-                if policy_schedule.due(t):
+                predict_now = policy_schedule.due(t)
+                if observe_schedule is not None and observe_schedule.due(t) and not predict_now:
+                    state = self.actuator.read_state(t)
+                    reading = p.odometry.read(t)
+                    if reading.valid:
+                        p.policy.observe(self.observation(t, state, reading))
+                if predict_now:
                     state = self.actuator.read_state(t)
                     reading = p.odometry.read(t)
                     if reading.valid:

@@ -64,7 +64,8 @@ class AugmentConfig:
         return cls(**out)
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """JSON-ready (ranges as lists)."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
 
 
 def _jitter_range(value, centre: float, lowest: float, name: str) -> tuple[float, float] | None:

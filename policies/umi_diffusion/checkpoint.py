@@ -114,8 +114,8 @@ def open_torch_zip(path: str | os.PathLike) -> tuple[zipfile.ZipFile, str, dict[
         zf = zipfile.ZipFile(path)
     except zipfile.BadZipFile as exc:
         raise CheckpointError(
-            f"{path} ({size} bytes) starts like a zip but its end-of-archive directory is missing or corrupt "
-            f"({exc}): the file is truncated or damaged; download or copy it again"
+            f"{path} ({size} bytes) starts like a zip but the end-of-archive directory expected at its end is "
+            f"missing or corrupt ({exc}): the file is truncated or damaged; download or copy it again"
         ) from None
     pkl = [n for n in zf.namelist() if n.endswith("/data.pkl") and n.count("/") == 1]
     if len(pkl) != 1:

@@ -87,15 +87,18 @@ def make_betas(cfg: SchedulerConfig) -> torch.Tensor:
     """``(N,)`` float32 betas of the configured schedule."""
     n = cfg.num_train_timesteps
     if cfg.beta_schedule == "linear":
-        return torch.linspace(cfg.beta_start, cfg.beta_end, n, dtype=torch.float32)
+        return torch.linspace(cfg.beta_start, cfg.beta_end, n, dtype=torch.float32, device="cpu")
     if cfg.beta_schedule == "scaled_linear":
-        return torch.linspace(cfg.beta_start**0.5, cfg.beta_end**0.5, n, dtype=torch.float32) ** 2
+        return torch.linspace(cfg.beta_start**0.5, cfg.beta_end**0.5, n, dtype=torch.float32, device="cpu") ** 2
     betas = [min(1.0 - cosine_alpha_bar((i + 1) / n) / cosine_alpha_bar(i / n), MAX_BETA) for i in range(n)]
-    return torch.tensor(betas, dtype=torch.float32)
+    return torch.tensor(betas, dtype=torch.float32, device="cpu")
 
 
 class DDIMSampler:
-    """Deterministic DDIM (eta = 0) over a fixed number of inference steps."""
+    """Deterministic DDIM (eta = 0) over a fixed number of inference steps.
+
+    Its tables live on the CPU whatever the default device (a model built on ``meta``).
+    """
 
     def __init__(self, cfg: SchedulerConfig, num_inference_steps: int) -> None:
         if not 1 <= num_inference_steps <= cfg.num_train_timesteps:
@@ -105,7 +108,7 @@ class DDIMSampler:
         self.cfg = cfg
         self.num_inference_steps = int(num_inference_steps)
         self.alphas_cumprod = torch.cumprod(1.0 - make_betas(cfg), dim=0)
-        self.final_alpha_cumprod = torch.tensor(1.0) if cfg.set_alpha_to_one else self.alphas_cumprod[0]
+        self.final_alpha_cumprod = torch.tensor(1.0, device="cpu") if cfg.set_alpha_to_one else self.alphas_cumprod[0]
         self.step_ratio = cfg.num_train_timesteps // self.num_inference_steps
         steps = (np.arange(self.num_inference_steps) * self.step_ratio).round()[::-1].astype(np.int64)
         self.timesteps = torch.from_numpy(steps.copy()) + cfg.steps_offset

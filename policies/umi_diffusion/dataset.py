@@ -1,0 +1,165 @@
+"""UMI-layout demonstration datasets (zarr v2) and the training samples drawn from them (facts §8).
+
+Layout (one zarr v2 group, a directory or a ``.zarr.zip``; ``N`` frames in all, episodes
+stored back to back)::
+
+    meta/episode_ends             (E,)          int64, exclusive end frame of each episode
+    data/camera0_rgb              (N, S, S, 3)  uint8 RGB (S = 224 for UMI)
+    data/robot0_eef_pos           (N, 3)        float32, TCP position [m], task frame
+    data/robot0_eef_rot_axis_angle (N, 3)       float32, TCP rotation vector [rad], task frame
+    data/robot0_gripper_width     (N, 1)        float32, finger opening [m]
+    data/robot0_demo_start_pose   (N, 6)        float32, the episode's first TCP pose (pos, rotvec)
+    data/robot0_demo_end_pose     (N, 6)        float32, the episode's last TCP pose
+
+Frames are at UMI's camera rate (59.94 fps; a simulated dataset may use any rate, then the
+checkpoint's ``dt`` is ``down_sample_steps / 59.94`` s by convention and the sim should record
+at 59.94 fps to match). UMI compresses images with JPEG-XL (``imagecodecs``); here every array
+uses numcodecs' **Blosc/zstd** (lossless, in numcodecs itself), and readers accept whatever
+compressor zarr can decode.
+
+A training sample at frame ``i`` of an episode ``[s, e)``: observation frames
+``i - (H-1-h) * d`` (clamped to ``s``: the first frame repeats, as UMI pads), action frames
+``i + k * d``, ``k = 0..15`` (clamped to ``e - 1``: the last pose repeats), all poses relative to
+frame ``i`` (``*_wrt_start`` relative to ``demo_start_pose``) -- the same functions as at
+inference (:mod:`.action`, core geometry). Latency shifts (UMI's ``latency_steps``) are 0 in
+UMI's own config (``dataset_frequeny: 0``) and are not applied.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import zarr
+from numcodecs import Blosc
+
+from core import geometry as geo
+from core.errors import CheckpointError
+from policies.umi_diffusion.action import encode_actions
+from policies.umi_diffusion.observation import low_dim_obs, prepare_image
+from policies.umi_diffusion.spec import PolicySpec
+
+DATA_KEYS = (
+    "camera0_rgb",
+    "robot0_eef_pos",
+    "robot0_eef_rot_axis_angle",
+    "robot0_gripper_width",
+    "robot0_demo_start_pose",
+    "robot0_demo_end_pose",
+)
+#: lossless compressor used for every array (JPEG-XL in UMI; see the module docstring)
+COMPRESSOR = Blosc(cname="zstd", clevel=5, shuffle=Blosc.SHUFFLE)
+
+
+def write_episodes(
+    path: str | os.PathLike,
+    episodes: list[dict[str, np.ndarray]],
+) -> Path:
+    """Write episodes ``{"camera0_rgb" (T,S,S,3) uint8, "T_task_tcp" (T,4,4), "gripper_width" (T,)}``.
+
+    A path ending in ``.zip`` is written as a zarr zip store, anything else as a directory.
+    """
+    path = Path(path)
+    store = zarr.ZipStore(str(path), mode="w") if path.suffix == ".zip" else zarr.DirectoryStore(str(path))
+    try:
+        root = zarr.group(store=store, overwrite=True)
+        cols: dict[str, list[np.ndarray]] = {k: [] for k in DATA_KEYS}
+        ends = []
+        n = 0
+        for ep in episodes:
+            T = np.asarray(ep["T_task_tcp"], dtype=np.float64)
+            pos, rotvec = T[:, :3, 3], geo.matrix_to_rotvec(T[:, :3, :3])
+            pose = np.concatenate([pos, rotvec], axis=-1)
+            cols["camera0_rgb"].append(np.asarray(ep["camera0_rgb"], dtype=np.uint8))
+            cols["robot0_eef_pos"].append(pos)
+            cols["robot0_eef_rot_axis_angle"].append(rotvec)
+            cols["robot0_gripper_width"].append(np.asarray(ep["gripper_width"]).reshape(-1, 1))
+            cols["robot0_demo_start_pose"].append(np.repeat(pose[:1], len(T), axis=0))
+            cols["robot0_demo_end_pose"].append(np.repeat(pose[-1:], len(T), axis=0))
+            n += len(T)
+            ends.append(n)
+        meta = root.create_group("meta")
+        meta.array("episode_ends", np.array(ends, dtype=np.int64), compressor=COMPRESSOR)
+        data = root.create_group("data")
+        for key, parts in cols.items():
+            arr = np.concatenate(parts)
+            arr = arr if key == "camera0_rgb" else arr.astype(np.float32)
+            chunks = (1, *arr.shape[1:]) if key == "camera0_rgb" else (min(len(arr), 4096), *arr.shape[1:])
+            data.array(key, arr, chunks=chunks, compressor=COMPRESSOR)
+    finally:
+        store.close()
+    return path
+
+
+@dataclass
+class UmiDataset:
+    """The arrays of a UMI-layout dataset, loaded into memory (``open_dataset``)."""
+
+    episode_ends: np.ndarray
+    images: np.ndarray
+    T_task_tcp: np.ndarray
+    gripper_width: np.ndarray
+    T_task_start: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.episode_ends[-1]) if len(self.episode_ends) else 0
+
+    def episode_bounds(self) -> np.ndarray:
+        """``(N, 2)`` ``[start, end)`` of the episode each frame belongs to."""
+        starts = np.concatenate([[0], self.episode_ends[:-1]])
+        idx = np.searchsorted(self.episode_ends, np.arange(len(self)), side="right")
+        return np.stack([starts[idx], self.episode_ends[idx]], axis=-1)
+
+
+def open_dataset(path: str | os.PathLike) -> UmiDataset:
+    """Read a UMI-layout zarr (directory or ``.zip``); errors name the missing array."""
+    path = Path(path)
+    if not path.exists():
+        raise CheckpointError(f"dataset {path} does not exist")
+    store = zarr.ZipStore(str(path), mode="r") if path.suffix == ".zip" else zarr.DirectoryStore(str(path))
+    try:
+        root = zarr.open_group(store=store, mode="r")
+        for group, keys in (("meta", ("episode_ends",)), ("data", DATA_KEYS)):
+            for key in keys:
+                if f"{group}/{key}" not in root:
+                    raise CheckpointError(f"dataset {path} lacks {group}/{key} (UMI layout: see policies.umi_diffusion.dataset)")
+        d = root["data"]
+
+        def pose(p: np.ndarray) -> np.ndarray:
+            return geo.make_transform(geo.rotvec_to_matrix(p[:, 3:]), p[:, :3])
+
+        pos = d["robot0_eef_pos"][:].astype(np.float64)
+        T = geo.make_transform(geo.rotvec_to_matrix(d["robot0_eef_rot_axis_angle"][:].astype(np.float64)), pos)
+        out = UmiDataset(
+            episode_ends=root["meta/episode_ends"][:].astype(np.int64),
+            images=d["camera0_rgb"][:],
+            T_task_tcp=T,
+            gripper_width=d["robot0_gripper_width"][:].astype(np.float64).reshape(-1),
+            T_task_start=pose(d["robot0_demo_start_pose"][:].astype(np.float64)),
+        )
+    finally:
+        store.close()
+    n = len(out)
+    columns = {"camera0_rgb": out.images, "robot0_eef_pos": out.T_task_tcp, "robot0_gripper_width": out.gripper_width}
+    for name, arr in columns.items():
+        if len(arr) != n:
+            raise CheckpointError(f"dataset {path}: data/{name} has {len(arr)} frames, meta/episode_ends says {n}")
+    return out
+
+
+def make_sample(ds: UmiDataset, spec: PolicySpec, i: int, bounds: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """``(observations {key: (H, ...)}, actions (horizon, 10))`` of frame ``i`` (see the module docstring)."""
+    s, e = bounds[i]
+    T_ref = ds.T_task_tcp[i]
+    obs: dict[str, np.ndarray] = {}
+    for key in (*spec.rgb_keys, *spec.low_dim_keys):
+        idx = np.clip(i - key.down_sample_steps * np.arange(key.horizon - 1, -1, -1), s, e - 1)
+        if key.kind == "rgb":
+            obs[key.name] = np.stack([prepare_image(ds.images[j], key.shape[1:]) for j in idx])
+            continue
+        obs[key.name] = low_dim_obs(key, ds.T_task_tcp[idx], ds.gripper_width[idx], T_ref, ds.T_task_start[i])
+    act_idx = np.clip(i + spec.action_down_sample_steps * np.arange(spec.action_horizon), s, e - 1)
+    actions = encode_actions(ds.T_task_tcp[act_idx], ds.gripper_width[act_idx], T_ref)
+    return {k: v.astype(np.float32) for k, v in obs.items()}, actions.astype(np.float32)

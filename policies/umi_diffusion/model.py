@@ -1,0 +1,128 @@
+"""The UMI diffusion policy network: observation encoder + ConditionalUnet1D + normaliser.
+
+Module layout and state-dict prefixes as ``DiffusionUnetTimmPolicy``::
+
+    obs_encoder.key_model_map.<rgb key>.*   one ViT per image stream (vit.py)
+    model.*                                 the noise-predicting U-Net (unet.py)
+    normalizer.params_dict.<field>.*        per-field affine normalisation (normalizer.py)
+
+Inference (``predict_action``), as UMI: normalise every observation field; encode -- per image
+stream the (B*T) images go through the encoder transform (augment.py) and the ViT, keeping the
+CLS token, reshaped to ``(B, T*D)``; then each low-dim stream **sorted by name** flattened to
+``(B, T*d)`` (time-major); concatenate -> global condition; start from Gaussian noise
+``(B, horizon, action_dim)`` and run the DDIM steps; unnormalise with the ``action`` field.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from core.errors import ConfigError
+from policies.umi_diffusion.augment import ImageTransform
+from policies.umi_diffusion.ddim import DDIMSampler
+from policies.umi_diffusion.normalizer import LinearNormalizer
+from policies.umi_diffusion.spec import PolicySpec
+from policies.umi_diffusion.unet import ConditionalUnet1D
+from policies.umi_diffusion.vit import VisionTransformer
+
+#: std of the extra noise added to the training noise (UMI's ``input_pertub``, DDPM-IP)
+INPUT_PERTURBATION = 0.1
+
+
+class ObsEncoder(nn.Module):
+    """Normalised observations ``{key: (B, T, ...)}`` -> global condition ``(B, G)``."""
+
+    def __init__(self, spec: PolicySpec, transform: ImageTransform | None = None) -> None:
+        super().__init__()
+        self.spec = spec
+        self.key_model_map = nn.ModuleDict({k.name: VisionTransformer(spec.vit) for k in spec.rgb_keys})
+        self.transform = transform
+
+    def forward(self, nobs: dict[str, torch.Tensor]) -> torch.Tensor:
+        b = next(iter(nobs.values())).shape[0]
+        features = []
+        for key in self.spec.rgb_keys:
+            img = nobs[key.name]
+            flat = img.reshape(-1, *img.shape[2:])
+            if self.transform is not None:
+                flat = self.transform(flat)
+            cls = self.key_model_map[key.name](flat)[:, 0]
+            features.append(cls.reshape(b, -1))
+        for key in self.spec.low_dim_keys:
+            features.append(nobs[key.name].reshape(b, -1))
+        return torch.cat(features, dim=-1)
+
+
+class UmiDiffusionModel(nn.Module):
+    """The network of a UMI diffusion policy; see the module docstring."""
+
+    def __init__(self, spec: PolicySpec, transform: ImageTransform | None = None) -> None:
+        super().__init__()
+        self.spec = spec
+        self.obs_encoder = ObsEncoder(spec, transform)
+        self.model = ConditionalUnet1D(spec.unet)
+        self.normalizer = LinearNormalizer(spec.normalizer_dims, spec.normalizer_stats)
+        self.sampler = DDIMSampler(spec.scheduler, spec.num_inference_steps)
+
+    def set_num_inference_steps(self, n: int) -> None:
+        self.sampler = DDIMSampler(self.spec.scheduler, n)
+
+    def check_observations(self, obs: dict[str, torch.Tensor]) -> int:
+        """Batch size of ``obs``; raises :class:`ConfigError` naming a missing or misshapen field."""
+        batch = None
+        for key in (*self.spec.rgb_keys, *self.spec.low_dim_keys):
+            if key.name not in obs:
+                needs = [k.name for k in (*self.spec.rgb_keys, *self.spec.low_dim_keys)]
+                raise ConfigError(f"observation {key.name!r} is missing; the policy needs {needs}")
+            x = obs[key.name]
+            want = (key.horizon, *key.shape)
+            if x.dim() != len(want) + 1 or tuple(x.shape[1:]) != want:
+                raise ConfigError(
+                    f"observation {key.name!r} has shape {tuple(x.shape)}; the checkpoint expects "
+                    f"(batch, {', '.join(map(str, want))}) = (batch, horizon {key.horizon}, {key.shape})"
+                )
+            if batch is not None and x.shape[0] != batch:
+                raise ConfigError(f"observation {key.name!r} has batch size {x.shape[0]}, others {batch}")
+            batch = x.shape[0]
+        return int(batch or 0)
+
+    def encode(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        used = {k.name for k in (*self.spec.rgb_keys, *self.spec.low_dim_keys)}
+        return self.obs_encoder(self.normalizer.normalize({k: v for k, v in obs.items() if k in used}))
+
+    @torch.no_grad()
+    def predict_action(self, obs: dict[str, torch.Tensor], generator: torch.Generator | None = None) -> torch.Tensor:
+        """Unnormalised actions ``(B, action_horizon, action_dim)`` for observations ``{key: (B, T, ...)}``."""
+        b = self.check_observations(obs)
+        cond = self.encode(obs)
+        # the noise is drawn on the CPU (the generator's device), so a seed gives the same
+        # samples on every device
+        shape = (b, self.spec.action_horizon, self.spec.action_dim)
+        x = torch.randn(shape, generator=generator, dtype=cond.dtype).to(cond.device)
+        for t in self.sampler.timesteps.tolist():
+            eps = self.model(x, torch.tensor(t, device=cond.device), cond)
+            x = self.sampler.step(eps, t, x)
+        return self.normalizer.field("action").unnormalize(x)
+
+    def compute_loss(
+        self, obs: dict[str, torch.Tensor], action: torch.Tensor, generator: torch.Generator | None = None
+    ) -> torch.Tensor:
+        """UMI's training loss: MSE between the predicted and the added noise (epsilon target)."""
+        self.check_observations(obs)
+        cond = self.encode(obs)
+        x0 = self.normalizer.field("action").normalize(action)
+        noise = torch.randn(x0.shape, generator=generator).to(x0.device)
+        perturbed = noise + INPUT_PERTURBATION * torch.randn(x0.shape, generator=generator).to(x0.device)
+        n_train = self.spec.scheduler.num_train_timesteps
+        t = torch.randint(0, n_train, (x0.shape[0],), generator=generator).to(x0.device)
+        pred = self.model(self.sampler.add_noise(x0, perturbed, t), t, cond)
+        target = noise if self.spec.scheduler.prediction_type == "epsilon" else x0
+        return F.mse_loss(pred, target)
+
+
+def parameter_count(module: nn.Module) -> int:
+    return sum(math.prod(p.shape) for p in module.parameters())

@@ -1,0 +1,96 @@
+"""``umi_diffusion``: a UMI diffusion-policy checkpoint as a :class:`TrajectoryPolicy`.
+
+Each ``predict(obs)`` adds ``obs`` to the policy's own observation history, assembles the UMI
+inputs at ``obs.t`` (:mod:`.observation`), samples an action chunk with DDIM (:mod:`.model`)
+and returns it as a task-frame trajectory (:mod:`.action`): step ``k`` at
+``obs.t + k * dt - latency``, relative poses composed onto ``obs.T_task_tcp``.
+
+``dt`` comes from the checkpoint (``down_sample_steps / 59.94`` s); overriding it is allowed
+but logged as a warning, since the network was trained with that spacing. ``observe(obs)``
+adds an observation without predicting: a runtime that renders the camera more often than it
+asks for predictions gives the policy the history spacing it was trained with.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import torch
+
+from core.interfaces.policy import ObservationSpec, TrajectoryPolicy
+from core.registry import BuildContext
+from core.trajectory import Trajectory
+from core.values import Observation
+from policies.umi_diffusion.action import decode_actions
+from policies.umi_diffusion.augment import ImageTransform
+from policies.umi_diffusion.config import UmiDiffusionOptions
+from policies.umi_diffusion.loader import load_model
+from policies.umi_diffusion.observation import ObservationHistory, assemble_observation
+
+logger = logging.getLogger(__name__)
+
+#: a dt override closer than this to the checkpoint's value is not reported [s]
+DT_MATCH_TOLERANCE_S = 1e-6
+#: seconds of history kept beyond what the longest observation window needs
+HISTORY_MARGIN_S = 0.5
+
+
+class UmiDiffusionPolicy(TrajectoryPolicy):
+    """See the module docstring. ``factory(options, context)`` for the plugin registry."""
+
+    def __init__(self, options: UmiDiffusionOptions, context: BuildContext | None = None) -> None:
+        self.options = options
+        if options.num_threads is not None:
+            torch.set_num_threads(options.num_threads)
+        self.device = torch.device(options.device)
+        self._generator = torch.Generator(device="cpu")
+        self.transform_generator = torch.Generator(device="cpu")
+        self.model, self.spec = load_model(options.checkpoint, self.device, options.weights)
+        self.model.obs_encoder.transform = ImageTransform(self.spec.augment, options.augmentation, self.transform_generator)
+        self.model.set_num_inference_steps(options.num_inference_steps)
+        self.rate_hz = options.rate_hz
+        self.observation_spec = ObservationSpec(cameras={options.camera: self.spec.image_size})
+        self.action_dt = self._dt("action_dt_s", options.action_dt_s, self.spec.action_dt)
+        obs_dt = self._dt("obs_dt_s", options.obs_dt_s, self.spec.obs_dt)
+        self._dt_overrides = {k.name: obs_dt for k in self.spec.obs} if options.obs_dt_s is not None else None
+        window = max((k.horizon - 1) * (obs_dt if self._dt_overrides else k.dt(self.spec.frame_rate_hz))
+                     for k in self.spec.obs)  # fmt: skip
+        self.history = ObservationHistory(window + HISTORY_MARGIN_S, tolerance_s=0.5 * obs_dt)
+        self.observation_period_s = obs_dt  # the runtime calls observe() at the checkpoint's rate
+        self._T_task_start: np.ndarray | None = None
+        self.reset(context.seed if context is not None else 0)
+
+    def _dt(self, name: str, override: float | None, from_ckpt: float) -> float:
+        if override is None:
+            return from_ckpt
+        if abs(override - from_ckpt) > DT_MATCH_TOLERANCE_S:
+            logger.warning(
+                "%s=%.4f s overrides the checkpoint's %.4f s (%d frames at %.2f fps): the network was trained "
+                "with the latter", name, override, from_ckpt, round(from_ckpt * self.spec.frame_rate_hz),
+                self.spec.frame_rate_hz,
+            )  # fmt: skip
+        return float(override)
+
+    def reset(self, seed: int) -> None:
+        """New episode: empty history, new start pose, noise and augmentation reseeded."""
+        seed = self.options.seed if self.options.seed is not None else int(seed)
+        self._generator.manual_seed(seed)
+        self.transform_generator.manual_seed(seed + 1)
+        self.history.reset()
+        self._T_task_start = None
+
+    def observe(self, obs: Observation) -> None:
+        """Add an observation to the history without predicting."""
+        if self._T_task_start is None:
+            self._T_task_start = np.array(obs.T_task_tcp, dtype=np.float64)
+        self.history.add(obs)
+
+    def predict(self, obs: Observation) -> Trajectory:
+        self.observe(obs)
+        inputs = assemble_observation(
+            self.spec, self.history, obs.t, self._T_task_start, self.options.camera, self._dt_overrides
+        )
+        batch = {k: torch.from_numpy(v)[None].to(self.device) for k, v in inputs.items()}
+        actions = self.model.predict_action(batch, self._generator)[0].cpu().double().numpy()
+        return decode_actions(actions, obs.T_task_tcp, obs.t, self.action_dt, self.options.latency_s)

@@ -1,0 +1,196 @@
+"""Train a UMI-architecture diffusion policy on a UMI-layout dataset; save it as a UMI ``.ckpt``.
+
+``train_policy(dataset, out)`` reproduces UMI's recipe at a configurable size:
+
+* architecture: ViT encoder (CLS token) + ConditionalUnet1D, ``size="tiny"`` (CPU: width-24
+  ViT with 32 px patches, U-Net 8/16/32) or ``"umi"`` (ViT-B/16 CLIP, 256/512/1024), randomly
+  initialised (no pretrained CLIP weights here);
+* normaliser fitted like UMI's dataset: positions and gripper widths range-normalised to
+  [-1, 1], rotations (rot6d) and images identity;
+* loss: epsilon MSE with input perturbation 0.1 (:meth:`~.model.UmiDiffusionModel.compute_loss`),
+  the encoder's random crop + colour jitter applied to training images;
+* AdamW (lr 3e-4, betas 0.95/0.999, weight decay 1e-6), linear warm-up then cosine decay;
+* EMA of the weights with UMI's schedule ``decay = 1 - (1 + step)^-0.75`` capped at 0.9999
+  (non-trainable parameters such as the normaliser are copied);
+* output: ``{"cfg", "state_dicts": {"model", "ema_model"}, "pickles"}`` with UMI's config
+  structure (:mod:`.umi_config`), loadable by this plugin and laid out like UMI's files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import math
+import os
+import pickle
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import OmegaConf
+
+from core.errors import ConfigError
+from policies.umi_diffusion.augment import ImageTransform
+from policies.umi_diffusion.checkpoint_writer import write_umi_checkpoint
+from policies.umi_diffusion.dataset import UmiDataset, make_sample, open_dataset
+from policies.umi_diffusion.fixtures import TINY_VIT, fixture_cfg
+from policies.umi_diffusion.interpolation import resolve_config
+from policies.umi_diffusion.model import UmiDiffusionModel
+from policies.umi_diffusion.spec import PolicySpec
+from policies.umi_diffusion.vit import VIT_B16_CLIP_224
+
+#: UMI's EMA schedule (``cfg.ema``): decay = 1 - (1 + step / inv_gamma)^-power, clipped
+EMA_POWER, EMA_INV_GAMMA, EMA_MAX_DECAY = 0.75, 1.0, 0.9999
+#: AdamW settings of UMI's config
+LR, BETAS, ADAM_EPS, WEIGHT_DECAY = 3.0e-4, (0.95, 0.999), 1.0e-8, 1.0e-6
+#: a data range narrower than this is treated as constant (UMI's range_eps)
+RANGE_EPS = 1e-7
+
+
+@dataclass
+class TrainResult:
+    checkpoint: Path
+    losses: list[float] = field(default_factory=list)
+    steps: int = 0
+    seconds: float = 0.0
+
+
+def _range_params(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """UMI's range normaliser to [-1, 1] (a constant dimension is centred instead)."""
+    lo, hi = x.min(axis=0), x.max(axis=0)
+    span = hi - lo
+    flat = span < RANGE_EPS
+    scale = np.where(flat, 1.0, 2.0 / np.where(flat, 1.0, span))
+    offset = np.where(flat, -lo, -1.0 - scale * lo)
+    return scale, offset
+
+
+def fit_normalizer(model: UmiDiffusionModel, samples: list[tuple[dict[str, np.ndarray], np.ndarray]]) -> None:
+    """Set the normaliser from training samples (see the module docstring)."""
+    spec = model.spec
+    with torch.no_grad():
+        for name, fieldn in model.normalizer.params_dict.items():
+            if name == "action":
+                x = np.concatenate([a for _, a in samples])
+            elif spec.key(name).kind == "rgb":
+                x = np.array([[0.0], [1.0]])
+            else:
+                x = np.concatenate([o[name] for o, _ in samples])
+            scale, offset = np.ones(x.shape[-1]), np.zeros(x.shape[-1])
+            if name == "action":
+                for sl in (slice(0, 3), slice(9, 10)):
+                    scale[sl], offset[sl] = _range_params(x[:, sl])
+            elif name in ("robot0_eef_pos", "robot0_gripper_width", "robot0_eef_pos_wrt_start"):
+                scale, offset = _range_params(x)
+            fieldn.scale.copy_(torch.as_tensor(scale, dtype=torch.float32))
+            fieldn.offset.copy_(torch.as_tensor(offset, dtype=torch.float32))
+            stats = {"min": x.min(0), "max": x.max(0), "mean": x.mean(0), "std": x.std(0)}
+            for stat in fieldn.input_stats:
+                fieldn.input_stats[stat].copy_(torch.as_tensor(stats[stat], dtype=torch.float32))
+
+
+@torch.no_grad()
+def ema_update(ema: torch.nn.Module, model: torch.nn.Module, step: int) -> float:
+    """One EMA step (UMI's ``EMAModel``); returns the decay used."""
+    decay = min(max(1.0 - (1.0 + step / EMA_INV_GAMMA) ** -EMA_POWER, 0.0), EMA_MAX_DECAY)
+    for p_ema, p in zip(ema.parameters(), model.parameters()):
+        if p.requires_grad:
+            p_ema.mul_(decay).add_(p.detach(), alpha=1.0 - decay)
+        else:
+            p_ema.copy_(p.detach())
+    return decay
+
+
+def _batch(ds: UmiDataset, spec: PolicySpec, idx: np.ndarray, bounds: np.ndarray, device: torch.device):
+    samples = [make_sample(ds, spec, int(i), bounds) for i in idx]
+    obs = {k: torch.from_numpy(np.stack([s[0][k] for s in samples])).to(device) for k in samples[0][0]}
+    act = torch.from_numpy(np.stack([s[1] for s in samples])).to(device)
+    return obs, act
+
+
+def train_policy(
+    dataset: str | os.PathLike,
+    out: str | os.PathLike,
+    *,
+    steps: int = 1000,
+    batch_size: int = 16,
+    size: str = "tiny",
+    lr: float = LR,
+    warmup_steps: int | None = None,
+    device: str = "cpu",
+    seed: int = 0,
+    log_every: int = 50,
+    log: Callable[[str], None] | None = print,
+) -> TrainResult:
+    """Train on ``dataset`` (UMI zarr layout, see :mod:`.dataset`) and write the UMI checkpoint ``out``."""
+    if size not in ("tiny", "umi"):
+        raise ConfigError(f"size must be 'tiny' or 'umi', got {size!r}")
+    t0 = time.perf_counter()
+    ds = open_dataset(dataset)
+    image = int(ds.images.shape[1])
+    vit = replace(TINY_VIT if size == "tiny" else VIT_B16_CLIP_224, img_size=image)
+    if image % vit.patch_size:
+        raise ConfigError(f"dataset images are {image} px, not a multiple of the ViT patch ({vit.patch_size} px)")
+    cfg = fixture_cfg(size, image_size=image, dataset_path=str(dataset))
+    cfg.training.device, cfg.training.seed, cfg.training.max_train_steps = device, seed, steps
+    spec = PolicySpec.from_config(resolve_config(OmegaConf.to_container(cfg, resolve=False)), vit, source=str(dataset))
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    gen = torch.Generator().manual_seed(seed)
+    dev = torch.device(device)
+    model = UmiDiffusionModel(spec, ImageTransform(spec.augment, "umi", torch.Generator().manual_seed(seed + 1)))
+    bounds = ds.episode_bounds()
+    fit_idx = rng.choice(len(ds), size=min(len(ds), 2048), replace=False)
+    fit_normalizer(model, [make_sample(ds, spec, int(i), bounds) for i in fit_idx])
+    model.to(dev).train()
+    ema = copy.deepcopy(model).eval()
+    params = [p for p in model.parameters() if p.requires_grad]
+    opt = torch.optim.AdamW(params, lr=lr, betas=BETAS, eps=ADAM_EPS, weight_decay=WEIGHT_DECAY)
+    warmup = min(500, steps // 10) if warmup_steps is None else warmup_steps
+
+    def lr_factor(step: int) -> float:
+        if step < warmup:
+            return (step + 1) / warmup
+        return 0.5 * (1.0 + math.cos(math.pi * (step - warmup) / max(1, steps - warmup)))
+
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_factor)
+    result = TrainResult(Path(out))
+    for step in range(steps):
+        obs, act = _batch(ds, spec, rng.integers(0, len(ds), batch_size), bounds, dev)
+        loss = model.compute_loss(obs, act, gen)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        sched.step()
+        ema_update(ema, model, step)
+        result.losses.append(float(loss.detach()))
+        if log is not None and (step % log_every == 0 or step == steps - 1):
+            log(f"step {step:6d}  loss {result.losses[-1]:.4f}  lr {sched.get_last_lr()[0]:.2e}")
+    result.steps = steps
+    pickles = {"global_step": pickle.dumps(steps, protocol=2), "epoch": pickle.dumps(0, protocol=2)}
+    write_umi_checkpoint(out, cfg, {"model": model.state_dict(), "ema_model": ema.state_dict()}, pickles)
+    result.seconds = time.perf_counter() - t0
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description="train a UMI diffusion policy on a UMI-layout zarr dataset")
+    parser.add_argument("dataset", type=Path)
+    parser.add_argument("out", type=Path, help="output .ckpt")
+    parser.add_argument("--steps", type=int, default=1000)
+    parser.add_argument("--batch-size", type=int, default=16)
+    parser.add_argument("--size", choices=("tiny", "umi"), default="tiny")
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    res = train_policy(args.dataset, args.out, steps=args.steps, batch_size=args.batch_size, size=args.size,
+                       device=args.device, seed=args.seed)  # fmt: skip
+    print(f"wrote {res.checkpoint} after {res.steps} steps in {res.seconds:.1f} s; final loss {res.losses[-1]:.4f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
