@@ -25,8 +25,13 @@ from core.errors import MobilizeError
 console = Console()
 
 #: command group -> (module with ``add_subcommands(subparsers)``, help); imported only when used
-EXTRA_COMMANDS: dict[str, tuple[str, str]] = {
+EXTRA_GROUPS: dict[str, tuple[str, str]] = {
     "policy": ("policies.umi_diffusion.commands", "inspect and convert UMI diffusion-policy checkpoints"),
+}
+#: command -> (module with ``add_arguments(parser)`` and ``run(args)``, help); imported only when used
+EXTRA_COMMANDS: dict[str, tuple[str, str]] = {
+    "collect": ("policies.umi_diffusion.collect", "record UMI-layout demonstrations from simulated episodes"),
+    "train-policy": ("policies.umi_diffusion.train_command", "train a diffusion policy on a UMI dataset"),
 }
 
 
@@ -156,10 +161,16 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
 
     # plugin-provided command groups: their modules are imported only when the group is used
     wanted = argv[0] if argv else None
-    for name, (module, help_text) in EXTRA_COMMANDS.items():
+    for name, (module, help_text) in EXTRA_GROUPS.items():
         group = sub.add_parser(name, help=help_text)
         if wanted == name:
             importlib.import_module(module).add_subcommands(group.add_subparsers(dest=f"{name}_command", required=True))
+    for name, (module, help_text) in EXTRA_COMMANDS.items():
+        command = sub.add_parser(name, help=help_text, description=help_text)
+        if wanted == name:
+            plugin = importlib.import_module(module)
+            plugin.add_arguments(command)
+            command.set_defaults(func=plugin.run)
     return parser
 
 

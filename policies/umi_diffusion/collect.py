@@ -1,0 +1,114 @@
+"""``mobilize collect``: record demonstrations in the UMI dataset layout from simulated episodes.
+
+Each episode of a run config (normally the ``scripted`` expert on the hand-held ``umi_gripper``,
+as a person would collect UMI data) runs through the real runtime while a step hook records,
+at the UMI camera rate (59.94 fps by default), the wrist-camera image, the true TCP pose in the
+task frame (UMI gets it from SLAM) and the gripper width. Only successful episodes are kept
+(``--keep-failures`` keeps all). The result is written with
+:func:`policies.umi_diffusion.dataset.write_episodes`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from core.config import load_config, resolve
+from core.registry import default_registry
+from core.runtime.episode import Episode, EpisodeSettings
+from core.runtime.run import build_parts
+from core.runtime.safety import SafetyConfig
+from policies.umi_diffusion.dataset import write_episodes
+
+UMI_CAMERA_FPS = 59.94
+
+
+class DemoRecorder:
+    """Step hook sampling image, TCP pose and gripper width every ``1 / fps`` s of sim time."""
+
+    def __init__(self, episode: Episode, image_size: int, fps: float = UMI_CAMERA_FPS, camera: str = "wrist_camera"):
+        self.period = 1.0 / fps
+        self.next_t = 0.0
+        self.camera = camera
+        self.renderer = mujoco.Renderer(episode.model, image_size, image_size)
+        self.images: list[np.ndarray] = []
+        self.poses: list[np.ndarray] = []
+        self.widths: list[float] = []
+
+    def __call__(self, episode: Episode) -> None:
+        t = episode.data.time
+        if t + 1e-9 < self.next_t:
+            return
+        self.next_t += self.period
+        self.renderer.update_scene(episode.data, camera=self.camera)
+        self.images.append(self.renderer.render().copy())
+        self.poses.append(episode.true_T_task_tcp())
+        self.widths.append(episode.actuator.gripper_width())
+
+    def episode(self) -> dict[str, np.ndarray]:
+        return {
+            "camera0_rgb": np.stack(self.images),
+            "T_task_tcp": np.stack(self.poses),
+            "gripper_width": np.array(self.widths),
+        }
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+def collect(config: Path, out: Path, episodes: int, image_size: int = 96, fps: float = UMI_CAMERA_FPS,
+            keep_failures: bool = False, seed: int | None = None, log=print) -> dict[str, float]:
+    """Run ``episodes`` episodes of ``config`` and write the kept ones to ``out`` (zarr)."""
+    resolved = resolve(load_config(config), default_registry(), source=str(config))
+    cfg = resolved.config.run
+    first_seed = cfg.seed if seed is None else seed
+    kept, successes, start = [], 0, time.perf_counter()
+    for k in range(episodes):
+        parts = build_parts(resolved, first_seed + k)
+        safety = SafetyConfig.model_validate({**parts.embodiment.safety_overrides(), **resolved.config.safety})
+        episode = Episode(parts, EpisodeSettings(seed=first_seed + k, episode_length_s=cfg.episode_length_s,
+                                                 smoothing_window_s=cfg.smoothing_window_s, safety=safety))
+        recorder = DemoRecorder(episode, image_size, fps)
+        episode.step_hooks.append(recorder)
+        try:
+            result = episode.run()
+        finally:
+            recorder.close()
+            parts.odometry.close()
+        successes += result.success
+        if result.success or keep_failures:
+            kept.append(recorder.episode())
+        log(f"episode {k + 1}/{episodes} seed {first_seed + k}: {'success' if result.success else 'failure'}, "
+            f"{len(recorder.images)} frames, kept {len(kept)}, {time.perf_counter() - start:.0f} s")
+    if not kept:
+        raise SystemExit("no episode succeeded: nothing to write (use --keep-failures to write them anyway)")
+    write_episodes(out, kept)
+    frames = sum(len(e["gripper_width"]) for e in kept)
+    log(f"wrote {out}: {len(kept)} episodes, {frames} frames of {image_size}x{image_size} px at {fps:g} fps")
+    return {"episodes": float(episodes), "kept": float(len(kept)), "success_rate": successes / episodes}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("config", type=Path, help="run config of the demonstrator (e.g. configs/cup_umi_gripper.toml)")
+    parser.add_argument("out", type=Path, help="output dataset (.zarr directory or .zarr.zip)")
+    parser.add_argument("--episodes", type=int, default=50)
+    parser.add_argument("--image-size", type=int, default=96, help="square wrist-camera images [px] (UMI: 224)")
+    parser.add_argument("--fps", type=float, default=UMI_CAMERA_FPS, help="recording rate [Hz]")
+    parser.add_argument("--seed", type=int, help="seed of the first episode (default: the config's)")
+    parser.add_argument("--keep-failures", action="store_true", help="also keep episodes that failed")
+
+
+def run(args: argparse.Namespace) -> int:
+    collect(args.config, args.out, args.episodes, args.image_size, args.fps, args.keep_failures, args.seed)
+    return 0
+
+
+if __name__ == "__main__":
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_arguments(p)
+    sys.exit(run(p.parse_args()))

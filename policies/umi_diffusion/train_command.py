@@ -1,0 +1,27 @@
+"""``mobilize train-policy DATASET OUT.ckpt``: train a diffusion policy, save it in the UMI format."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from policies.umi_diffusion.train import train_policy
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("dataset", type=Path, help="UMI-layout zarr dataset (from `mobilize collect`)")
+    parser.add_argument("out", type=Path, help="output checkpoint (.ckpt, UMI format)")
+    parser.add_argument("--steps", type=int, default=1000, help="optimiser steps")
+    parser.add_argument("--batch-size", type=int, default=16)
+    parser.add_argument("--size", choices=("tiny", "umi"), default="tiny",
+                        help="tiny: a small ViT that trains on a CPU; umi: ViT-B/16 as the UMI checkpoints")
+    parser.add_argument("--device", default="cpu", help="cpu or cuda")
+    parser.add_argument("--seed", type=int, default=0)
+
+
+def run(args: argparse.Namespace) -> int:
+    result = train_policy(args.dataset, args.out, steps=args.steps, batch_size=args.batch_size, size=args.size,
+                          device=args.device, seed=args.seed)
+    print(f"wrote {result.checkpoint} after {result.steps} steps in {result.seconds:.1f} s; "
+          f"final loss {result.losses[-1]:.4f}")
+    return 0
