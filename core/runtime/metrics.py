@@ -25,10 +25,16 @@ def _nanmean(values: list[float]) -> float:
 
 @dataclass
 class TrackingMetrics:
-    """Accumulates per-step tracking errors: position [m], orientation [rad]."""
+    """Accumulates per-step tracking errors: position [m], orientation [rad].
 
-    position_errors: list[float] = field(default_factory=list)
-    orientation_errors: list[float] = field(default_factory=list)
+    Running sums only (constant memory over arbitrarily long runs); ``count`` steps so far,
+    ``max_position_error`` [m] the worst step.
+    """
+
+    count: int = 0
+    sum_position_error: float = 0.0
+    sum_orientation_error: float = 0.0
+    max_position_error: float = 0.0
 
     def add(self, T_task_tcp: np.ndarray, T_task_target: np.ndarray) -> tuple[float, float]:
         """Record one step; ``(4, 4)`` task-frame poses of the TCP and its target.
@@ -37,17 +43,19 @@ class TrackingMetrics:
         """
         dp = float(np.linalg.norm(T_task_tcp[:3, 3] - T_task_target[:3, 3]))
         da = float(geo.geodesic_angle(T_task_tcp[:3, :3], T_task_target[:3, :3]))
-        self.position_errors.append(dp)
-        self.orientation_errors.append(da)
+        self.count += 1
+        self.sum_position_error += dp
+        self.sum_orientation_error += da
+        self.max_position_error = max(self.max_position_error, dp)
         return dp, da
 
     @property
     def mean_position_error(self) -> float:
-        return float(np.mean(self.position_errors)) if self.position_errors else float("nan")
+        return self.sum_position_error / self.count if self.count else float("nan")
 
     @property
     def mean_orientation_error(self) -> float:
-        return float(np.mean(self.orientation_errors)) if self.orientation_errors else float("nan")
+        return self.sum_orientation_error / self.count if self.count else float("nan")
 
 
 @dataclass

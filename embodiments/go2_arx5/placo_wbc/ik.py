@@ -95,6 +95,7 @@ class WholeBodyIK:
             clockwise(np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, -1.0]])), options.com_margin_m
         )
         self.com.configure("com_polygon", "hard", 1.0)  # placo's default priority is soft
+        self._polygon_xy: np.ndarray | None = None
         if options.com_dcm:  # future DCM = c + J dq (1 + 1 / (dt omega)) stays inside
             self.com.dcm = True
             self.com.omega = float(np.sqrt(GRAVITY / embodiment.nominal_base_height()))
@@ -133,7 +134,13 @@ class WholeBodyIK:
     def set_support(self, feet_xy: np.ndarray, com_xy: np.ndarray) -> None:
         """Support polygon from the stance feet ``(k, 2)`` (k >= 3) in ``W``, which holds the
         CoM, and the CoM target ``com_xy`` ``(2,)`` it is pulled towards."""
-        self.com.polygon = clockwise(np.asarray(feet_xy, dtype=np.float64))
+        feet_xy = np.asarray(feet_xy, dtype=np.float64)
+        # placo keeps every polygon it is given: set it only when the stance changes
+        if self._polygon_xy is None or feet_xy.shape != self._polygon_xy.shape or not np.allclose(
+            feet_xy, self._polygon_xy, atol=1e-9
+        ):
+            self._polygon_xy = feet_xy.copy()
+            self.com.polygon = clockwise(feet_xy)
         self.com_centre.target_world = np.array([com_xy[0], com_xy[1], 0.0])
 
     def set_tcp_weight_scale(self, scale: float) -> None:

@@ -66,11 +66,14 @@ def test_half_turn_and_symmetry():
 def test_means_over_the_episode():
     m = TrackingMetrics()
     assert math.isnan(m.mean_position_error) and math.isnan(m.mean_orientation_error)
-    m.add(pose(p=(0.03, 0.0, 0.0)), pose())  # 3 cm, 0 rad
-    m.add(pose((0.0, 0.0, 0.2), (0.0, 0.01, 0.0)), pose())  # 1 cm, 0.2 rad
-    m.add(pose((0.1, 0.0, 0.0), (0.0, 0.0, 0.02)), pose())  # 2 cm, 0.1 rad
-    assert m.position_errors == pytest.approx([0.03, 0.01, 0.02], abs=1e-15)
-    assert m.orientation_errors == pytest.approx([0.0, 0.2, 0.1], abs=1e-12)
+    steps = [
+        m.add(pose(p=(0.03, 0.0, 0.0)), pose()),  # 3 cm, 0 rad
+        m.add(pose((0.0, 0.0, 0.2), (0.0, 0.01, 0.0)), pose()),  # 1 cm, 0.2 rad
+        m.add(pose((0.1, 0.0, 0.0), (0.0, 0.0, 0.02)), pose()),  # 2 cm, 0.1 rad
+    ]
+    assert [dp for dp, _ in steps] == pytest.approx([0.03, 0.01, 0.02], abs=1e-15)
+    assert [da for _, da in steps] == pytest.approx([0.0, 0.2, 0.1], abs=1e-12)
+    assert m.count == 3 and m.max_position_error == pytest.approx(0.03, abs=1e-15)
     assert m.mean_position_error == pytest.approx(0.02, abs=1e-15)
     assert m.mean_orientation_error == pytest.approx(0.1, abs=1e-12)
 
