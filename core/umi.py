@@ -22,3 +22,8 @@ T_CAMERA_TCP = geo.make_transform(np.eye(3), CAMERA_TO_TCP_TRANSLATION)
 R_OPTICAL_MJCAMERA = np.diag([1.0, -1.0, -1.0])
 #: Largest finger-tip opening of the UMI gripper [m].
 GRIPPER_MAX_WIDTH = 0.085
+
+#: TCP pointing straight down (z forward = world -z), fingers opening along world y.
+R_TCP_DOWN = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+#: TCP level, pointing along world +x (z forward = +x, y down = world -z).
+R_TCP_FORWARD = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])

@@ -12,9 +12,6 @@ from core import geometry as geo
 from core.capabilities import Capability
 from core.interfaces.embodiment import Embodiment
 
-#: TCP pointing straight down (z forward = world -z), fingers opening along world y.
-R_TCP_DOWN = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
-
 
 def base_scene(task_name: str, camera_pos=(1.6, -1.6, 1.4), camera_target=(0.3, 0.0, 0.3)) -> mujoco.MjSpec:
     """Floor (friction 1), lights, a sky and a scene camera looking at ``camera_target``."""

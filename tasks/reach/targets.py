@@ -12,7 +12,7 @@ import numpy as np
 from core import geometry as geo
 from core.trajectory import Trajectory
 from core.trajectory_io import save_trajectory
-from tasks.scene_kit import R_TCP_DOWN
+from core.umi import R_TCP_DOWN
 
 
 def square_trajectory(

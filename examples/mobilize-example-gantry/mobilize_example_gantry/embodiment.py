@@ -14,11 +14,10 @@ from core import geometry as geo
 from core.capabilities import Capability
 from core.interfaces.embodiment import Embodiment
 from core.sim.actuator import JointActuator
-from core.umi import T_CAMERA_TCP
+from core.umi import R_TCP_DOWN, T_CAMERA_TCP
 from embodiments.umi_gripper.geometry import add_umi_gripper
 from mobilize_example_gantry.config import GantryOptions
 
-R_TCP_DOWN = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 HOME_DROP_M = 0.3  # TCP below the gantry frame at q = 0
 
 

@@ -1,0 +1,183 @@
+"""Scripted expert for ``cup_rearrangement``: pick the cup, turn it, put it on the saucer.
+
+Reads ``cup_pose``, ``saucer_pose``, ``cup_radius``, ``cup_height``, ``saucer_thickness``
+(task frame, see :mod:`tasks.cup_rearrangement.task`). The TCP points down (UMI TCP z =
+task -z) and the fingers close across the cup, perpendicular to the handle; of the two such
+grasps it takes the one that keeps the wrist's yaw (grasp and final) nearest to the neutral
+top-down pose, so the cup is turned by at most 180 deg, the way chosen.
+
+Phases (each a :class:`~policies.scripted.plan.Plan`, checked against the observed state):
+
+* ``pick``: open, rise to the approach height, above the cup, down, close, hold. Re-planned
+  while the fingers are still open if the cup moved (> 1 cm / 5 deg). At its end the gripper
+  width must match the cup's diameter, else ``pick`` again.
+* ``lift``: up 7 cm, hold; then the cup's pose in the TCP frame is measured.
+* ``carry``: to above the saucer while turning the handle to +y (about the task z axis),
+  down until the cup is 3 mm above the saucer, settle, open, back up. While the gripper is
+  closed, a cup that moved in the hand by more than 1.5 cm aborts to ``pick``.
+* ``check``: cup upright, centred and the handle left -> ``done`` (hold); else ``pick`` again
+  (at most :data:`MAX_ATTEMPTS` picks).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from core import geometry as geo
+from core.values import Observation
+from policies.scripted.behaviour import Behaviour, tcp_in
+from policies.scripted.plan import Plan
+from policies.scripted.poses import tcp_down, wrap
+
+OPEN_M = 0.085
+CLOSED_M = 0.0
+GRASP_HEIGHT_M = 0.012  # fingertips above the cup's bottom
+APPROACH_CLEARANCE_M = 0.07  # fingertips above the cup's top before descending
+LIFT_M = 0.07
+CARRY_CLEARANCE_M = 0.05  # cup bottom above the saucer's top while carrying
+PLACE_GAP_M = 0.003  # cup bottom above the saucer's top when released
+RETREAT_M = 0.08
+CLOSE_S, GRIP_HOLD_S, SETTLE_S, OPEN_S = 0.5, 0.3, 0.3, 0.3
+NEAR_OBJECT_SLOWDOWN = 1.6  # speeds are divided by this close to the objects
+GRASP_WIDTH_TOLERANCE_M = 0.012
+REPLAN_MOVE_M, REPLAN_TURN_RAD = 0.01, np.radians(5.0)
+SLIP_M = 0.015
+DONE_CENTRE_M, DONE_HANDLE_RAD, DONE_TILT_RAD = 0.015, np.radians(8.0), np.radians(6.0)
+MAX_ATTEMPTS = 4
+
+
+def handle_yaw(T_task_cup: np.ndarray) -> float:
+    """Direction [rad] of the cup's handle (its +y) in the task's xy plane."""
+    y = T_task_cup[:3, 1]
+    return float(np.arctan2(y[1], y[0]))
+
+
+def choose_grasp_yaw(handle: float, target_handle: float = np.pi / 2) -> tuple[float, float]:
+    """``(grasp yaw, turn)`` [rad]: the TCP yaw that closes the fingers across the cup and the
+    signed turn about z that brings the handle to ``target_handle``.
+
+    The fingers close along the TCP x axis, ``(sin yaw, -cos yaw)``; it is perpendicular to the
+    handle for ``yaw = handle`` or ``handle - pi``. The one chosen keeps ``max(|grasp yaw|,
+    |grasp yaw + turn|)`` smallest (the wrist stays near neutral).
+    """
+    turn = wrap(target_handle - handle)
+    options = [wrap(handle), wrap(handle - np.pi)]
+    best = min(options, key=lambda y: (max(abs(y), abs(y + turn)), abs(y)))
+    return best, turn
+
+
+class CupBehaviour(Behaviour):
+    task = "cup_rearrangement"
+    rate_hz = 5.0
+    horizon_steps = 16
+    step_dt_s = 0.05
+    required_keys = ("cup_pose", "saucer_pose", "cup_radius", "cup_height", "saucer_thickness")
+
+    def reset(self) -> None:
+        super().reset()
+        self.attempts = 0
+        self.cup_ref: np.ndarray | None = None  # cup pose the pick was planned for
+        self.T_tcp_cup: np.ndarray | None = None  # cup in the hand, measured after the lift
+
+    def update(self, obs: Observation) -> Plan:
+        s = self.state(obs)
+        cup, saucer = s["cup_pose"], s["saucer_pose"]
+        if self.phase == "start":
+            return self._pick(obs, s)
+        assert self.plan is not None
+        t = obs.t
+        if self.phase == "pick":
+            if t < self.plan.marks["close"] and self._cup_moved(cup):
+                return self._pick(obs, s, count=False)
+            if t >= self.plan.end:
+                width_ok = abs(obs.gripper_width - 2 * float(s["cup_radius"])) < GRASP_WIDTH_TOLERANCE_M
+                return self._lift(obs) if width_ok else self._pick(obs, s)
+        elif self.phase == "lift":
+            if t >= self.plan.end:
+                self.T_tcp_cup = tcp_in(obs, cup)
+                if np.linalg.norm(self.T_tcp_cup[:3, 3]) > 0.1:  # the cup stayed behind
+                    return self._pick(obs, s)
+                return self._carry(obs, s)
+        elif self.phase == "carry":
+            holding = t < self.plan.marks["open"]
+            if holding and np.linalg.norm(tcp_in(obs, cup)[:3, 3] - self.T_tcp_cup[:3, 3]) > SLIP_M:
+                return self._pick(obs, s)
+            if t >= self.plan.end:
+                if self._placed(cup, saucer):
+                    self.set_phase(t, "done")
+                    self.plan = self.new_plan(obs).hold(1.0)
+                elif self.attempts < MAX_ATTEMPTS:
+                    return self._pick(obs, s)
+                else:
+                    self.set_phase(t, "gave_up")
+                    self.plan = self.new_plan(obs).hold(1.0)
+        elif self.phase in ("done", "gave_up"):
+            self.plan = self.new_plan(obs).hold(1.0)
+        return self.plan
+
+    # --- phases -------------------------------------------------------------------------
+
+    def _cup_moved(self, cup: np.ndarray) -> bool:
+        ref = self.cup_ref
+        return bool(
+            np.linalg.norm(cup[:3, 3] - ref[:3, 3]) > REPLAN_MOVE_M
+            or abs(wrap(handle_yaw(cup) - handle_yaw(ref))) > REPLAN_TURN_RAD
+        )
+
+    def _placed(self, cup: np.ndarray, saucer: np.ndarray) -> bool:
+        tilt = np.arccos(np.clip(cup[2, 2], -1.0, 1.0))
+        return bool(
+            np.linalg.norm(cup[:2, 3] - saucer[:2, 3]) < DONE_CENTRE_M
+            and abs(wrap(handle_yaw(cup) - np.pi / 2)) < DONE_HANDLE_RAD
+            and tilt < DONE_TILT_RAD
+        )
+
+    def _pick(self, obs: Observation, s: dict, count: bool = True) -> Plan:
+        cup, height = s["cup_pose"], float(s["cup_height"])
+        if count:
+            self.attempts += 1
+        self.set_phase(obs.t, "pick")
+        self.cup_ref = cup.copy()
+        yaw, _ = choose_grasp_yaw(handle_yaw(cup))
+        plan = self.new_plan(obs)
+        T0 = plan.last.T
+        if plan.last.width < OPEN_M - 0.005:  # let go of anything first, moving up a little
+            plan.move_in(T0[:3, 3] + [0.0, 0.0, 0.03], OPEN_S + 0.1, width=OPEN_M)
+        z_approach = cup[2, 3] + height + APPROACH_CLEARANCE_M
+        if plan.last.T[2, 3] < z_approach - 0.005:
+            self.move(plan, geo.make_transform(plan.last.T[:3, :3], [*plan.last.T[:2, 3], z_approach]), OPEN_M)
+        centre = cup[:3, 3]
+        self.move(plan, tcp_down(yaw, [centre[0], centre[1], z_approach]), OPEN_M)
+        self.move(plan, tcp_down(yaw, [centre[0], centre[1], centre[2] + GRASP_HEIGHT_M]), OPEN_M, slow=NEAR_OBJECT_SLOWDOWN)
+        plan.mark("close")
+        plan.hold(CLOSE_S, CLOSED_M).hold(GRIP_HOLD_S)
+        self.plan = plan
+        return plan
+
+    def _lift(self, obs: Observation) -> Plan:
+        self.set_phase(obs.t, "lift")
+        plan = self.new_plan(obs)
+        T = plan.last.T.copy()
+        T[2, 3] += LIFT_M
+        self.move(plan, T, slow=NEAR_OBJECT_SLOWDOWN).hold(0.2)
+        self.plan = plan
+        return plan
+
+    def _carry(self, obs: Observation, s: dict) -> Plan:
+        """Turn the handle to +y about the cup's axis while carrying it over the saucer."""
+        self.set_phase(obs.t, "carry")
+        cup, saucer = s["cup_pose"], s["saucer_pose"]
+        saucer_top = saucer[2, 3] + float(s["saucer_thickness"])
+        _, turn = choose_grasp_yaw(handle_yaw(cup))
+        plan = self.new_plan(obs)
+        T0 = plan.last.T
+        # where the TCP is relative to the cup's bottom centre, in the task frame, after the turn
+        offset = geo.yaw_rotation(turn) @ (T0[:3, 3] - cup[:3, 3])
+        above = np.array([saucer[0, 3], saucer[1, 3], saucer_top + CARRY_CLEARANCE_M]) + offset
+        place = np.array([saucer[0, 3], saucer[1, 3], saucer_top + PLACE_GAP_M]) + offset
+        plan.turn_and_move(above, np.array([0.0, 0.0, turn]), speed=self.speed, angular_speed=self.turn_rate)
+        self.move(plan, geo.make_transform(plan.last.T[:3, :3], place), slow=NEAR_OBJECT_SLOWDOWN)
+        plan.hold(SETTLE_S).mark("open").hold(OPEN_S, OPEN_M).hold(0.2)
+        self.move(plan, geo.make_transform(plan.last.T[:3, :3], place + [0.0, 0.0, RETREAT_M]), slow=NEAR_OBJECT_SLOWDOWN)
+        self.plan = plan
+        return plan

@@ -1,0 +1,26 @@
+"""TCP orientations the behaviours use, in a z-up task frame (UMI TCP: x right, y down, z forward).
+
+Both close the fingers along task y at yaw 0; ``yaw`` turns them about the task z axis.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from core import geometry as geo
+from core.umi import R_TCP_DOWN, R_TCP_FORWARD
+
+
+def tcp_down(yaw: float, p) -> np.ndarray:
+    """Top-down TCP pose at ``p`` [m] turned by ``yaw`` [rad] about the task z axis."""
+    return geo.make_transform(geo.yaw_rotation(yaw) @ R_TCP_DOWN, np.asarray(p, float))
+
+
+def tcp_forward(yaw: float, p) -> np.ndarray:
+    """Level TCP pose at ``p`` [m] pointing along ``(cos yaw, sin yaw, 0)``."""
+    return geo.make_transform(geo.yaw_rotation(yaw) @ R_TCP_FORWARD, np.asarray(p, float))
+
+
+def wrap(a: float) -> float:
+    """``a`` wrapped to ``[-pi, pi)`` [rad]."""
+    return float((a + np.pi) % (2.0 * np.pi) - np.pi)

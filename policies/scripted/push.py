@@ -1,0 +1,142 @@
+"""Scripted expert for ``kettlebell_push``: push the kettlebell to the goal with the closed fingers.
+
+Reads ``kettlebell_pose``, ``goal_position``, ``kettlebell_radius``, ``kettlebell_height``
+(task frame, see :mod:`tasks.kettlebell_push.task`). The TCP is level, pointing along the push
+direction ``u`` (from the kettlebell to the goal), fingers closed, at :data:`PUSH_HEIGHT_M`;
+the finger tips touch the bell.
+
+Phases:
+
+* ``approach``: close the gripper, go up over the kettlebell's height, to above the point
+  :data:`STANDOFF_M` behind it on the goal line, down to push height.
+* ``push``: re-planned every call, a straight constant-speed line from the *commanded*
+  pusher position (so the command leads the lagging TCP and keeps pushing). The bell is round
+  and slippery, so it moves along the contact normal, from the finger tip through its centre.
+  With ``beta`` the tip's angle around the bell from the point straight behind it (on the
+  goal line), the tip moves towards the centre at ``PUSH_SPEED (1 - |beta| / LOST_RAD)`` and
+  round the bell at ``-AROUND_GAIN beta r`` (tangentially): it slides back behind the centre
+  while the goal line is re-aimed each call. The line stops where the kettlebell would reach
+  the goal. A command more than :data:`MAX_LEAD_M` ahead of the observed tip is pulled back
+  (no wind-up when blocked). If ``|beta| > LOST_RAD`` or the tip is far from the bell:
+  ``approach`` again.
+* ``retreat``: the kettlebell within :data:`ARRIVED_M` of the goal: back off and up, ``done``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from core.values import Observation
+from policies.scripted.behaviour import Behaviour
+from policies.scripted.plan import Plan
+from policies.scripted.poses import tcp_forward
+
+CLOSED_M = 0.0
+PUSH_HEIGHT_M = 0.06  # TCP (finger tip) height above the floor
+CLEAR_HEIGHT_M = 0.06  # above the kettlebell's top while moving over it
+STANDOFF_M = 0.1  # finger tips this far behind the bell surface before a push
+PUSH_SPEED_M_S = 0.2
+AROUND_GAIN_1_S = 3.0
+MAX_AROUND_SPEED_M_S = 0.1
+MAX_LEAD_M = 0.04
+LOST_RAD = 0.5
+ARRIVED_M = 0.05
+RETREAT_M = 0.15
+
+
+def around_angle(r: np.ndarray, u: np.ndarray) -> float:
+    """Signed angle [rad] (counter-clockwise) of the tip offset ``r`` (from the kettlebell's
+    centre, xy) from the push point straight behind it, direction ``-u``."""
+    back = -u
+    return float(np.arctan2(back[0] * r[1] - back[1] * r[0], float(np.dot(back, r))))
+
+
+class PushBehaviour(Behaviour):
+    task = "kettlebell_push"
+    rate_hz = 10.0
+    horizon_steps = 32
+    step_dt_s = 0.05
+    required_keys = ("kettlebell_pose", "goal_position", "kettlebell_radius", "kettlebell_height")
+
+    def update(self, obs: Observation) -> Plan:
+        s = self.state(obs)
+        c = s["kettlebell_pose"][:2, 3]
+        g = s["goal_position"][:2]
+        radius = float(s["kettlebell_radius"])
+        to_goal = g - c
+        remaining = float(np.linalg.norm(to_goal))
+        u = to_goal / max(remaining, 1e-6)
+        tip = obs.T_task_tcp[:2, 3]
+        t = obs.t
+        if self.phase == "start":
+            return self._approach(obs, s, u)
+        assert self.plan is not None
+        if self.phase == "approach" and t >= self.plan.end:
+            self.set_phase(t, "push")
+        if self.phase == "push":
+            if remaining < ARRIVED_M:
+                return self._retreat(obs, u)
+            beta = around_angle(tip - c, u)
+            if abs(beta) > LOST_RAD or np.linalg.norm(tip - c) > radius + 2 * STANDOFF_M:
+                return self._approach(obs, s, u)
+            return self._push(obs, c, u, beta, remaining)
+        if self.phase == "retreat" and t >= self.plan.end:
+            self.set_phase(t, "done")
+        if self.phase == "done":
+            self.plan = self.new_plan(obs).hold(1.0)
+        return self.plan
+
+    def _approach(self, obs: Observation, s: dict, u: np.ndarray) -> Plan:
+        self.set_phase(obs.t, "approach")
+        c = s["kettlebell_pose"][:3, 3]
+        radius = float(s["kettlebell_radius"])
+        yaw = float(np.arctan2(u[1], u[0]))
+        clear = c[2] + float(s["kettlebell_height"]) + CLEAR_HEIGHT_M
+        start = c[:2] - (radius + STANDOFF_M) * u
+        plan = self.new_plan(obs)
+        here = plan.last.T[:3, 3]
+        if here[2] < clear - 0.005:
+            self.move(plan, tcp_forward(yaw, [here[0], here[1], clear]), CLOSED_M)
+        self.move(plan, tcp_forward(yaw, [start[0], start[1], clear]), CLOSED_M)
+        self.move(plan, tcp_forward(yaw, [start[0], start[1], PUSH_HEIGHT_M]), CLOSED_M).hold(0.2)
+        self.plan = plan
+        return plan
+
+    def _push(self, obs: Observation, c: np.ndarray, u: np.ndarray, beta: float, remaining: float) -> Plan:
+        T0, _ = self.commanded(obs)
+        p0 = T0[:3, 3].copy()
+        tip = obs.T_task_tcp[:3, 3]
+        r = tip[:2] - c
+        to_centre = -r / max(float(np.linalg.norm(r)), 1e-6)
+        ccw = np.array([to_centre[1], -to_centre[0]])  # counter-clockwise tangent at the tip (z x r / |r|)
+        lead = float(np.dot(p0[:2] - tip[:2], to_centre))
+        if lead > MAX_LEAD_M:
+            p0[:2] -= (lead - MAX_LEAD_M) * to_centre
+        p0[2] = PUSH_HEIGHT_M
+        distance = float(np.linalg.norm(r))
+        around = float(np.clip(-AROUND_GAIN_1_S * beta * distance, -MAX_AROUND_SPEED_M_S, MAX_AROUND_SPEED_M_S))
+        forward = PUSH_SPEED_M_S * max(0.2, 1.0 - abs(beta) / LOST_RAD)  # slow down to get round behind it
+        v = np.array([*(forward * to_centre + around * ccw), 0.0])
+        # the tip moves with the kettlebell: it has `remaining` to go, the command `lead` less
+        travel = max(remaining - max(0.0, lead), 0.0)
+        yaw = float(np.arctan2(to_centre[1], to_centre[0]))
+        plan = Plan(obs.t, tcp_forward(yaw, p0), CLOSED_M, v0=v)
+        horizon = self.horizon_steps * self.step_dt_s
+        speed = float(np.linalg.norm(v))
+        if travel < speed * horizon:
+            duration = 1.5 * travel / speed + 1e-3  # decelerate to rest at the stop (see Plan)
+            plan.move_in(p0 + v / speed * travel, duration).hold(1.0)
+        else:
+            plan.move_in(p0 + v * horizon, horizon, v=v)
+        self.plan = plan
+        return plan
+
+    def _retreat(self, obs: Observation, u: np.ndarray) -> Plan:
+        self.set_phase(obs.t, "retreat")
+        plan = self.new_plan(obs)
+        T = plan.last.T.copy()
+        T[:2, 3] -= RETREAT_M * u
+        T[2, 3] += 0.1
+        self.move(plan, T).hold(0.5)
+        self.plan = plan
+        return plan

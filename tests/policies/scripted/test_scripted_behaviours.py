@@ -1,0 +1,93 @@
+"""The scripted policy's dispatch and timing, and the geometry its behaviours rely on."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from core import geometry as geo
+from core.errors import ConfigError
+from core.registry import BuildContext
+from core.umi import R_TCP_DOWN, R_TCP_FORWARD
+from core.values import Observation
+from policies.scripted.config import ScriptedOptions
+from policies.scripted.cup import choose_grasp_yaw
+from policies.scripted.policy import BEHAVIOURS, ScriptedPolicy
+from policies.scripted.poses import tcp_down
+from policies.scripted.push import around_angle
+from policies.scripted.toss import GRAVITY_M_S2, release_speed
+
+
+@pytest.mark.parametrize(
+    ("task", "rate", "steps", "dt"),
+    [("cup_rearrangement", 5.0, 16, 0.05), ("kettlebell_push", 10.0, 32, 0.05), ("ball_toss", 12.0, 64, 0.02)],
+)
+def test_behaviour_is_chosen_by_task_with_the_paper_timing(task, rate, steps, dt):
+    policy = ScriptedPolicy(ScriptedOptions(), BuildContext(task_name=task))
+    assert isinstance(policy.behaviour, BEHAVIOURS[task])
+    assert (policy.rate_hz, policy.horizon_steps, policy.step_dt_s) == (rate, steps, dt)
+    assert policy.observation_spec.privileged
+
+
+def test_unknown_task_lists_the_supported_ones():
+    with pytest.raises(ConfigError, match="ball_toss, cup_rearrangement, kettlebell_push"):
+        ScriptedPolicy(ScriptedOptions(), BuildContext(task_name="reach"))
+
+
+def test_options_override_the_task_and_the_timing():
+    policy = ScriptedPolicy(ScriptedOptions(behaviour="ball_toss", rate_hz=6.0, horizon_steps=8, step_dt_s=0.1),
+                            BuildContext(task_name="reach"))
+    assert policy.behaviour.task == "ball_toss"
+    assert (policy.rate_hz, policy.horizon_steps, policy.step_dt_s) == (6.0, 8, 0.1)
+
+
+def test_missing_privileged_state_is_a_clear_error():
+    policy = ScriptedPolicy(ScriptedOptions(), BuildContext(task_name="cup_rearrangement"))
+    policy.reset(0)
+    obs = Observation(0.0, tcp_down(0.0, [0.0, 0.0, 0.2]), 0.085, {}, {"ball_position": np.zeros(3)})
+    with pytest.raises(ConfigError, match="needs privileged keys .*cup_pose"):
+        policy.predict(obs)
+
+
+def test_tcp_orientations_follow_the_umi_convention():
+    for R in (R_TCP_DOWN, R_TCP_FORWARD):
+        assert geo.is_rigid(geo.make_transform(R))
+    np.testing.assert_allclose(R_TCP_DOWN[:, 2], [0, 0, -1])  # fingers point down
+    np.testing.assert_allclose(R_TCP_FORWARD[:, 2], [1, 0, 0])  # fingers point along +x
+    np.testing.assert_allclose(R_TCP_FORWARD[:, 1], [0, 0, -1])  # TCP y is down
+
+
+@given(st.floats(-np.pi, np.pi))
+def test_grasp_yaw_closes_across_the_cup_and_turns_the_handle_left(handle):
+    yaw, turn = choose_grasp_yaw(handle)
+    closing = tcp_down(yaw, np.zeros(3))[:3, 0]  # the fingers close along the TCP x axis
+    assert abs(closing @ np.array([np.cos(handle), np.sin(handle), 0.0])) < 1e-9  # across the handle
+    final = handle + turn
+    assert np.cos(final - np.pi / 2) == pytest.approx(1.0)  # handle to +y
+    assert abs(turn) <= np.pi + 1e-12
+    assert max(abs(yaw), abs(yaw + turn)) <= np.pi + 1e-9  # the wrist stays within half a turn of neutral
+
+
+@given(st.floats(-1.5, 1.5), st.floats(-np.pi, np.pi))
+def test_around_angle(beta, heading):
+    u = np.array([np.cos(heading), np.sin(heading)])
+    back = -u
+    r = 0.07 * (geo.yaw_rotation(beta)[:2, :2] @ back)
+    assert around_angle(r, u) == pytest.approx(beta, abs=1e-9)
+
+
+@given(st.floats(0.5, 1.2), st.floats(0.3, 0.9), st.floats(np.radians(30), np.radians(60)))
+def test_release_speed_lands_on_the_target(dx, height, elevation):
+    release = np.array([0.05, 0.02, height])
+    target = release + np.array([dx, 0.0, -height + 0.05])
+    v = release_speed(release, target, elevation)
+    t = dx / (v * np.cos(elevation))  # time to cover the horizontal distance
+    z = release[2] + v * np.sin(elevation) * t - 0.5 * GRAVITY_M_S2 * t**2
+    assert z == pytest.approx(target[2], abs=1e-9)
+
+
+def test_release_speed_refuses_an_unreachable_target():
+    with pytest.raises(ConfigError, match="out of reach"):
+        release_speed(np.zeros(3), np.array([0.1, 0.0, 1.0]), np.radians(30))

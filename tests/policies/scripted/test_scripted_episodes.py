@@ -1,0 +1,79 @@
+"""One full scripted episode per task on the hand-held gripper, from the shipped configs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from core.config import load_config, resolve
+from core.registry import default_registry
+from core.runtime.episode import Episode, EpisodeSettings
+from core.runtime.run import build_parts
+from tasks.cup_rearrangement import scene as cup_scene
+
+CONFIGS = Path(__file__).resolve().parents[3] / "configs"
+
+
+def run(config: str, seed: int, hook=None):
+    resolved = resolve(load_config(CONFIGS / config), default_registry())
+    parts = build_parts(resolved, seed)
+    smoothing = resolved.config.run.smoothing_window_s
+    episode = Episode(parts, EpisodeSettings(seed=seed, smoothing_window_s=smoothing))
+    if hook is not None:
+        episode.step_hooks.append(lambda ep: hook(ep, parts))
+    return episode.run(), parts, episode
+
+
+def phases(parts) -> list[str]:
+    return [p for _, p in parts.policy.behaviour.history]
+
+
+def test_cup_episode_succeeds():
+    result, parts, ep = run("cup_umi_gripper.toml", seed=11)
+    assert result.success and result.survived
+    assert phases(parts) == ["pick", "lift", "carry", "done"]
+    assert result.position_error < 0.005  # m: the hand tracks the expert's 0.25 m/s moves closely
+
+
+def test_cup_expert_regrasps_a_cup_knocked_out_of_the_hand():
+    state = {"knocked": False}
+
+    def knock(ep, parts):
+        b = parts.policy.behaviour
+        if not state["knocked"] and b.phase == "carry" and ep.data.time > b.history[-1][0] + 0.5:
+            state["knocked"] = True
+            saucer = parts.task._poses(ep.model, ep.data)[1][:2, 3]
+            away = -saucer / max(np.linalg.norm(saucer), 1e-3) * 0.12  # the table's other side
+            parts.task.set_cup(ep.model, ep.data, cup_scene.cup_transform(away[0], away[1], 1.0, 1e-4))
+
+    result, parts, _ = run("cup_umi_gripper.toml", seed=0, hook=knock)
+    assert state["knocked"]
+    assert phases(parts) == ["pick", "lift", "carry", "pick", "lift", "carry", "done"]
+    assert result.success
+
+
+def test_push_episode_succeeds():
+    result, parts, ep = run("push_umi_gripper.toml", seed=3)
+    assert result.success and result.survived
+    assert phases(parts)[:2] == ["approach", "push"] and phases(parts)[-1] == "done"
+    state = parts.task.privileged_state(ep.model, ep.data)
+    miss = np.linalg.norm(state["kettlebell_pose"][:2, 3] - state["goal_position"][:2])
+    assert miss < 0.06  # m: the expert stops 5 cm short of the centre, well inside the 15 cm region
+
+
+def test_toss_episode_lands_in_the_bin():
+    result, parts, ep = run("toss_umi_gripper.toml", seed=5)
+    assert result.success and result.survived
+    assert phases(parts) == ["pick", "lift", "windup", "throw", "done"]
+    state = parts.task.privileged_state(ep.model, ep.data)
+    inside = np.abs(state["ball_position"][:2] - state["bin_position"][:2]) < float(state["bin_half_size"])
+    assert inside.all()
+    assert 1.8 < parts.policy.behaviour.release_speed < 2.6  # m/s, ballistic for 0.9 m
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("config", ["cup_umi_gripper.toml", "push_umi_gripper.toml", "toss_umi_gripper.toml"])
+def test_ten_seeds_succeed(config):
+    assert all(run(config, seed)[0].success for seed in range(100, 110))
