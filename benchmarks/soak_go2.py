@@ -72,16 +72,18 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         episode = Episode(parts, EpisodeSettings(seed=0, log_path=Path(tmp) / "soak.mcap", log_images=False))
         samples: list[tuple[float, float, float]] = []
-        period_walls: list[float] = []
-        state = {"last_wall": None, "next_control": 0.0, "next_sample": 0.0}
+        # preallocated, so the probe itself does not grow the heap it measures
+        period_walls = np.zeros(int(args.minutes * 60.0 / CONTROL_BUDGET_S) + 10)
+        state = {"last_wall": None, "next_control": 0.0, "next_sample": 0.0, "n": 0}
         tracemalloc.start()
 
         def probe(ep: Episode) -> None:
             t = ep.data.time
             if t + 1e-9 >= state["next_control"]:
                 now = time.perf_counter()
-                if state["last_wall"] is not None:
-                    period_walls.append(now - state["last_wall"])
+                if state["last_wall"] is not None and state["n"] < len(period_walls):
+                    period_walls[state["n"]] = now - state["last_wall"]
+                    state["n"] += 1
                 state["last_wall"] = now
                 state["next_control"] += CONTROL_BUDGET_S
             if t + 1e-9 >= state["next_sample"]:
@@ -100,7 +102,7 @@ def main() -> None:
     keep = minutes >= 1.0
     rss_slope = np.polyfit(minutes[keep], rss[keep], 1)[0] if keep.sum() > 1 else float("nan")
     heap_slope = np.polyfit(minutes[keep], heap[keep], 1)[0] if keep.sum() > 1 else float("nan")
-    walls = np.array(period_walls)
+    walls = period_walls[: state["n"]]
     overruns = int(np.sum(walls > CONTROL_BUDGET_S))
     print(f"simulated {result.duration_s / 60:.1f} min in {wall:.0f} s wall: real-time factor {result.duration_s / wall:.1f}x")
     print(f"survived: {result.survived}, termination: {result.termination}, "
