@@ -16,13 +16,13 @@ import importlib
 import sys
 from pathlib import Path
 
-from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from core.console import make_console
 from core.errors import MobilizeError
 
-console = Console()
+console = make_console()
 
 #: command group -> (module with ``add_subcommands(subparsers)``, help); imported only when used
 EXTRA_GROUPS: dict[str, tuple[str, str]] = {
@@ -30,6 +30,7 @@ EXTRA_GROUPS: dict[str, tuple[str, str]] = {
 }
 #: command -> (module with ``add_arguments(parser)`` and ``run(args)``, help); imported only when used
 EXTRA_COMMANDS: dict[str, tuple[str, str]] = {
+    "zero-shot": ("core.runtime.zero_shot", "run one config on several embodiments, changing only the embodiment"),
     "collect": ("policies.umi_diffusion.collect", "record UMI-layout demonstrations from simulated episodes"),
     "train-policy": ("policies.umi_diffusion.train_command", "train a diffusion policy on a UMI dataset"),
 }

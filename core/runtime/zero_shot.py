@@ -1,0 +1,95 @@
+"""``mobilize zero-shot CONFIG``: one run config on several embodiments, unchanged otherwise.
+
+The config is resolved once per embodiment with only its ``[embodiment]`` line replaced (the
+controller falls back to each embodiment's default unless the config names one that fits).
+Each embodiment runs the same seeded episodes; the result is one table row per embodiment:
+success rate, tracking error, survival. Embodiments that lack a capability the task needs are
+reported as refused, with the reason, instead of run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+from core.config import PluginChoice, load_config, resolve
+from core.console import make_console
+from core.errors import CompatibilityError
+from core.registry import default_registry
+from core.runtime.run import run_episodes
+
+DEFAULT_EMBODIMENTS = ("umi_gripper", "ur5e", "go2_arx5")
+
+
+def zero_shot(config_path: Path, embodiments: tuple[str, ...], episodes: int | None, output: Path | None,
+              console: Console | None = None) -> list[dict[str, object]]:
+    console = console or make_console()
+    registry = default_registry()
+    base = load_config(config_path)
+    rows: list[dict[str, object]] = []
+    for name in embodiments:
+        config = base.model_copy(update={"embodiment": PluginChoice(name=name), "controller": None})
+        try:
+            resolved = resolve(config, registry, source=f"{config_path} [embodiment={name}]")
+        except CompatibilityError as exc:
+            console.print(f"[yellow]{name}: refused[/yellow] ({exc})")
+            rows.append({"embodiment": name, "status": "refused", "reason": str(exc)})
+            continue
+        n = episodes or config.run.episodes
+        out = (output or config.run.output_dir) / name
+        console.print(f"{name} ({resolved.controller.entry.name}): {n} episodes -> {out}")
+
+        def progress(k, result, name=name, n=n):
+            mark = "success" if result.success else f"failure ({result.termination})"
+            console.print(f"  {name} {k + 1}/{n} seed {result.seed}: {mark}, {100 * result.position_error:.2f} cm")
+
+        summary = run_episodes(resolved, n, progress, out)
+        rows.append({
+            "embodiment": name, "status": "ran", "controller": resolved.controller.entry.name, "episodes": n,
+            "success_rate": summary.success_rate, "survival_rate": summary.survival_rate,
+            "position_error_cm": 100 * summary.position_error,
+            "orientation_error_deg": float(np.degrees(summary.orientation_error)),
+        })
+    return rows
+
+
+def table(rows: list[dict[str, object]], title: str) -> Table:
+    t = Table(title=title)
+    for col in ("embodiment", "controller", "episodes", "success %", "survival %", "pos err cm", "orn err deg"):
+        t.add_column(col, justify="right")
+    for r in rows:
+        if r["status"] != "ran":
+            t.add_row(str(r["embodiment"]), "-", "-", "refused", "-", "-", "-")
+            continue
+        t.add_row(str(r["embodiment"]), str(r["controller"]), str(r["episodes"]), f"{100 * r['success_rate']:.1f}",
+                  f"{100 * r['survival_rate']:.1f}", f"{r['position_error_cm']:.2f}", f"{r['orientation_error_deg']:.2f}")
+    return t
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("config", type=Path, help="run config whose embodiment line is swapped")
+    parser.add_argument("--embodiments", default=",".join(DEFAULT_EMBODIMENTS), help="comma-separated names")
+    parser.add_argument("--episodes", type=int, help="episodes per embodiment (default: the config's)")
+    parser.add_argument("--output", type=Path, help="output folder (default: the config's)")
+    parser.add_argument("--csv", type=Path, help="also write the table as CSV")
+
+
+def run(args: argparse.Namespace) -> int:
+    console = make_console()
+    names = tuple(n.strip() for n in args.embodiments.split(",") if n.strip())
+    rows = zero_shot(args.config, names, args.episodes, args.output, console)
+    console.print(table(rows, f"zero-shot: {args.config}"))
+    if args.csv:
+        args.csv.parent.mkdir(parents=True, exist_ok=True)
+        keys = sorted({k for r in rows for k in r})
+        with open(args.csv, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=keys)
+            writer.writeheader()
+            writer.writerows(rows)
+        console.print(f"wrote {args.csv}")
+    return 0
