@@ -30,6 +30,8 @@ EXTRA_GROUPS: dict[str, tuple[str, str]] = {
 }
 #: command -> (module with ``add_arguments(parser)`` and ``run(args)``, help); imported only when used
 EXTRA_COMMANDS: dict[str, tuple[str, str]] = {
+    "eval-controller": ("embodiments.go2_arx5.evaluation", "tracking metrics of a whole-body controller (paper Table 1)"),
+    "record-trajectories": ("embodiments.go2_arx5.record_trajectories", "record TCP target trajectories of episodes (.npz)"),
     "zero-shot": ("core.runtime.zero_shot", "run one config on several embodiments, changing only the embodiment"),
     "collect": ("policies.umi_diffusion.collect", "record UMI-layout demonstrations from simulated episodes"),
     "train-policy": ("policies.umi_diffusion.train_command", "train a diffusion policy on a UMI dataset"),
