@@ -19,6 +19,9 @@ from core.interfaces.embodiment import Embodiment
 from core.interfaces.task import Task
 
 PHYSICS_DT = 0.005  # s (200 Hz)
+#: shadow-map size [px]; 0 disables shadows: on CPU (EGL/llvmpipe) a 4096 px map costs ~130 ms
+#: per frame, without shadows a 96-224 px wrist-camera frame takes ~3 ms
+SHADOW_MAP_PX = 0
 
 
 def compose_spec(task: Task, embodiment: Embodiment) -> mujoco.MjSpec:
@@ -26,6 +29,7 @@ def compose_spec(task: Task, embodiment: Embodiment) -> mujoco.MjSpec:
     world = task.build_scene()
     world.option.timestep = PHYSICS_DT
     world.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST  # joint damping integrated implicitly
+    world.visual.quality.shadowsize = SHADOW_MAP_PX
     robot = embodiment.build_spec()
     T_world_base = task.T_world_task @ task.robot_placement(embodiment)
     p, q = geo.transform_to_pose(T_world_base)
