@@ -40,6 +40,8 @@ class Behaviour(ABC):
         self.turn_rate = options.max_angular_speed_rad_s
         self.plan: Plan | None = None
         self.phase = "start"
+        #: usable wrist roll [rad] either side of neutral, None = unlimited (set by the policy)
+        self.wrist_roll_limit: float | None = None
         #: (time, phase) each time the phase changed (tests and debugging read it)
         self.history: list[tuple[float, str]] = []
 

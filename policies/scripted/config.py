@@ -26,3 +26,9 @@ class ScriptedOptions(BaseModel):
     step_dt_s: float | None = Field(None, gt=0, le=0.5, description="waypoint spacing [s]; default: the behaviour's")
     max_speed_m_s: float = Field(0.25, gt=0, le=1.0, description="peak TCP speed of ordinary moves [m/s] (not the toss)")
     max_angular_speed_rad_s: float = Field(2.0, gt=0, le=6.0, description="peak TCP turn rate of ordinary moves [rad/s]")
+    wrist_roll_limit_rad: float | None = Field(
+        None, gt=0,
+        description="largest wrist roll [rad] from the neutral yaw (pointing away from the base) the cup grasp may need; "
+        "default: half the range of the embodiment's last joint less 0.15 rad, unlimited for a floating gripper or a "
+        "wrist that turns a full circle",
+    )

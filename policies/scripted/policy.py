@@ -10,6 +10,9 @@ any embodiment with a gripper.
 
 from __future__ import annotations
 
+import numpy as np
+
+from core.capabilities import Capability
 from core.errors import ConfigError
 from core.interfaces.policy import ObservationSpec, TrajectoryPolicy
 from core.registry import BuildContext
@@ -29,6 +32,23 @@ BEHAVIOURS: dict[str, type[Behaviour]] = {
 }
 
 
+#: the last joint's half range less this is the usable wrist roll [rad]
+WRIST_ROLL_MARGIN_RAD = 0.15
+
+
+def wrist_roll_limit(context: BuildContext | None) -> float | None:
+    """Usable wrist roll [rad] either side of neutral: half the range of the embodiment's last
+    joint (a 6-DoF arm's roll about the approach axis) less :data:`WRIST_ROLL_MARGIN_RAD`;
+    None (unlimited) for a floating gripper, without an embodiment, or for a wrist turning a
+    full circle (half range >= pi)."""
+    embodiment = None if context is None else context.embodiment
+    if embodiment is None or embodiment.has(Capability.FLOATING) or embodiment.num_joints == 0:
+        return None
+    lower, upper = embodiment.joint_limits()
+    half = 0.5 * float(upper[-1] - lower[-1])
+    return None if half >= np.pi else max(half - WRIST_ROLL_MARGIN_RAD, 0.1)
+
+
 class ScriptedPolicy(TrajectoryPolicy):
     observation_spec = ObservationSpec(privileged=True)
 
@@ -42,6 +62,7 @@ class ScriptedPolicy(TrajectoryPolicy):
             )
         self.behaviour = BEHAVIOURS[name](self.options)
         b = self.behaviour
+        b.wrist_roll_limit = self.options.wrist_roll_limit_rad or wrist_roll_limit(context)
         self.rate_hz = self.options.rate_hz or b.rate_hz
         self.horizon_steps = self.options.horizon_steps or b.horizon_steps
         self.step_dt_s = self.options.step_dt_s or b.step_dt_s

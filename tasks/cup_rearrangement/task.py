@@ -47,8 +47,10 @@ from tasks.placement import context_capabilities, place_embodiment
 FLOATING_TCP_START = np.array([-0.2, 0.0, 0.22])
 #: a fixed-base arm stands on a pedestal this far behind the table centre [m]
 FIXED_MOUNT_X = -0.5
-#: a standing robot's base origin this far behind the table's near edge [m] (feet clear it)
-LEGGED_STANDOFF = 0.22
+#: a standing robot's base origin this far behind the table's near edge [m]: the front feet
+#: and shins stand under the table top (its underside is 0.19 m up at the default height),
+#: the body and thighs stay above it, so the far side of the 0.2 m placement disc is in reach
+LEGGED_STANDOFF = 0.10
 #: an object lower than this below the table top has fallen off [m]
 FALLEN_Z = -0.05
 #: the handle's target direction in the task frame [rad] (+y)

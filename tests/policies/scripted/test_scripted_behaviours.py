@@ -13,9 +13,9 @@ from core.registry import BuildContext
 from core.umi import R_TCP_DOWN, R_TCP_FORWARD
 from core.values import Observation
 from policies.scripted.config import ScriptedOptions
-from policies.scripted.cup import choose_grasp_yaw
+from policies.scripted.cup import MAX_GRASP_SKEW_RAD, choose_grasp_yaw, plan_grasp
 from policies.scripted.policy import BEHAVIOURS, ScriptedPolicy
-from policies.scripted.poses import tcp_down
+from policies.scripted.poses import tcp_down, wrap
 from policies.scripted.push import around_angle
 from policies.scripted.toss import GRAVITY_M_S2, release_speed
 
@@ -91,3 +91,47 @@ def test_release_speed_lands_on_the_target(dx, height, elevation):
 def test_release_speed_refuses_an_unreachable_target():
     with pytest.raises(ConfigError, match="out of reach"):
         release_speed(np.zeros(3), np.array([0.1, 0.0, 1.0]), np.radians(30))
+
+
+@given(st.floats(-np.pi, np.pi), st.floats(-0.6, 0.6), st.floats(-0.6, 0.6))
+def test_limited_wrist_grasp_stays_within_the_roll_limit(handle, az_cup, az_saucer):
+    limit = np.pi / 2 - 0.15  # the ARX5 wrist roll less the margin
+    yaw, turn, complete = plan_grasp(handle, az_cup, az_saucer, limit)
+    skew = wrap(yaw - handle)  # 0 or pi: perpendicular to the handle
+    assert min(abs(skew), np.pi - abs(skew)) <= MAX_GRASP_SKEW_RAD + 1e-9
+    w_grasp = wrap(yaw - az_cup)
+    assert abs(w_grasp) <= limit + 1e-9
+    if complete:
+        assert np.cos(handle + turn - np.pi / 2) == pytest.approx(1.0)  # handle to +y
+        assert abs(w_grasp + turn + wrap(az_cup - az_saucer)) <= limit + 1e-9
+    else:  # a partial turn in place, in the direction of the needed one, within the limit
+        assert abs(w_grasp + turn) <= limit + 1e-9
+        assert turn * wrap(np.pi / 2 - handle) > 0
+
+
+def test_unlimited_wrist_grasp_is_the_perpendicular_one():
+    for handle in np.linspace(-3.0, 3.0, 13):
+        assert plan_grasp(handle, 0.3, -0.2, None) == (*choose_grasp_yaw(handle), True)
+
+
+def test_a_turn_beyond_the_wrist_is_split():
+    # handle to the robot's right, cup and saucer straight ahead: a half turn, more than +-1.42 rad allows
+    yaw, turn, complete = plan_grasp(-np.pi / 2, 0.0, 0.0, np.pi / 2 - 0.15)
+    assert not complete and 0.0 < abs(turn) < np.pi
+    yaw2, turn2, complete2 = plan_grasp(-np.pi / 2 + turn, 0.0, 0.0, np.pi / 2 - 0.15)
+    assert complete2  # the rest fits in one move
+
+
+def test_wrist_roll_limit_comes_from_the_last_joint():
+    from core.registry import BuildContext, default_registry
+    from policies.scripted.policy import WRIST_ROLL_MARGIN_RAD, wrist_roll_limit
+
+    registry = default_registry()
+    limits = {}
+    for name in ("go2_arx5", "ur5e", "umi_gripper"):
+        embodiment = registry.get("embodiments", name).build(None, BuildContext(task_name="cup_rearrangement", seed=0))
+        limits[name] = wrist_roll_limit(BuildContext(embodiment=embodiment, task_name="cup_rearrangement", seed=0))
+    assert limits["go2_arx5"] == pytest.approx(np.pi / 2 - WRIST_ROLL_MARGIN_RAD)  # ARX5 joint6 +-pi/2
+    assert limits["ur5e"] is None  # +-2 pi
+    assert limits["umi_gripper"] is None  # floating
+    assert wrist_roll_limit(None) is None
