@@ -126,3 +126,33 @@ def test_motor_delay_doubling_is_applied():
 
     scale_motor_delay(Holder, 2.0)
     assert Holder.actuator.delay.delay_s == pytest.approx(0.04)
+
+
+# --- the legged embodiment: faults that only a floating, delayed, torque-controlled base has ---
+
+
+@pytest.fixture(scope="module")
+def legged():
+    cfg = parse_config({
+        "embodiment": {"name": "go2_arx5"},
+        "policy": {"name": "replay", "options": {"path": TARGETS}},
+        "task": {"name": "reach", "options": {"targets": TARGETS}},
+    })
+    return resolve(cfg, default_registry())
+
+
+def test_go2_motor_delay_doubling_still_tracks(legged):
+    """20 ms -> 40 ms motor delay from the start: the Go2 keeps standing and still reaches the goal."""
+    result, _, positions = run_with(legged, [], setup=lambda ep: scale_motor_delay(ep, 2.0))
+    assert result.survived and np.all(np.isfinite(positions))
+    assert result.success, result.events
+    assert result.position_error < 0.03
+
+
+def test_go2_push_on_the_base_recovers(legged):
+    """A 0.2 s, 40 N shove on the base mid-square: the robot stays up and the task succeeds.
+    (At 80 N the model-based WBC stays up but loses the target by ~30 cm: a known gap.)"""
+    push = BasePush(Fault("base_push", T_FAULT, 0.2, 40.0), "base")
+    result, times, positions = run_with(legged, [], hooks=[push])
+    assert result.survived, result.termination
+    assert result.success, result.events
