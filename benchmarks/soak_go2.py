@@ -20,7 +20,6 @@ from pathlib import Path
 
 import numpy as np
 
-from core import geometry as geo
 from core.config import parse_config, resolve
 from core.interfaces.policy import TrajectoryPolicy
 from core.registry import default_registry
