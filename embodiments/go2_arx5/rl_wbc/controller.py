@@ -81,7 +81,10 @@ class RlWbc(Controller):
             width = float(state.gripper_width)
         else:
             if preview.T_task_tcp.shape != (k, 4, 4):
-                raise ValueError(f"rl_wbc needs {k} preview targets (one per preview offset), got {preview.T_task_tcp.shape}")
+                raise CompatibilityError(
+                    f"rl_wbc needs {k} preview targets, one per preview offset, got {preview.T_task_tcp.shape}; "
+                    "sample the trajectory at controller.preview_offsets"
+                )
             targets = preview.T_task_tcp
             width = float(preview.gripper_width[0])
         obs = actor_observation(

@@ -34,7 +34,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from core import geometry as geo
-from core.errors import CheckpointError
+from core.errors import CheckpointError, GeometryError
 
 #: values per preview time: position (3) + rot6d (6)
 TARGET_SIZE = 9
@@ -118,7 +118,7 @@ def target_block(
     """
     n, k = T_task_targets.shape[0], T_task_targets.shape[1]
     if k != layout.num_previews:
-        raise ValueError(f"got {k} targets per robot, the layout has {layout.num_previews} preview times")
+        raise GeometryError(f"got {k} targets per robot, the layout has {layout.num_previews} preview times")
     rel = geo.relative_transform(T_task_tcp[:, None], T_task_targets)  # (N, K, 4, 4)
     block = np.empty((n, k, TARGET_SIZE))
     block[..., :3] = rel[..., :3, 3] * layout.target_pos_scale

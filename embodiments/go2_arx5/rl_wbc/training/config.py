@@ -83,6 +83,8 @@ class CurriculumConfig(_Section):
     orn_sigmas_rad: tuple[float, ...] = (8.0, 4.0, 2.0, 1.0, 0.5)
     orn_thresholds_rad: tuple[float, ...] = (100.0, 1.0, 0.8, 0.6, 0.2)
     ema_rate: float = Field(0.01, gt=0.0, le=1.0, description="EMA weight of each step's mean error over all envs")
+    initial_pos_error_m: float = Field(1.0, gt=0.0, description="EMA start: training begins with the broad sigmas")
+    initial_orn_error_rad: float = Field(1.0, gt=0.0, description="EMA start of the orientation error")
 
     @model_validator(mode="after")
     def _lengths(self) -> CurriculumConfig:
@@ -99,6 +101,12 @@ class TerminationConfig(_Section):
          "link1", "link2", "link3", "link4", "link5"),
         description="bodies whose contact ends the episode (the model has no separate head)",
     )  # fmt: skip
+    min_base_height_m: float | None = Field(
+        None, gt=0.0, description="also end it when the base is lower than this [m] (a fall; not in the paper)"
+    )
+    max_base_tilt_rad: float | None = Field(
+        None, gt=0.0, description="also end it when the base tilts more than this from vertical [rad] (not in the paper)"
+    )
 
 
 class Range(_Section):
@@ -113,10 +121,31 @@ class Range(_Section):
         return self
 
 
+def _range(name: str, low: float, high: float, doc: str) -> type[Range]:
+    """A :class:`Range` subclass whose bounds default to ``(low, high)``."""
+    return type(name, (Range,), {"__annotations__": {"low": float, "high": float}, "low": low, "high": high,
+                                 "__doc__": doc})  # fmt: skip
+
+
+FrictionRange = _range("FrictionRange", 0.1, 8.0, "sliding friction coefficient of every geom")
+GainScale = _range("GainScale", 0.5, 1.5, "factor on the PD gain of each joint")
+DampingRange = _range("DampingRange", 0.01, 0.5, "joint damping [N m s/rad]")
+JointFrictionRange = _range("JointFrictionRange", 0.0, 0.05, "joint friction loss [N m]")
+LatencyRange = _range("LatencyRange", 0.0, 0.02, "odometry pose latency [s] (paper: 10 ms)")
+
+
 class BodyOffset(_Section):
     enabled: bool = True
     magnitude: float = Field(ge=0.0, description="uniform in [-magnitude, magnitude] (kg or m per axis)")
     bodies: tuple[str, ...] = ("base", "link1", "link2", "link3", "link4", "link5", "link6")
+
+
+class AddedMass(BodyOffset):
+    magnitude: float = Field(0.25, ge=0.0, description="added mass uniform in +- this [kg]")
+
+
+class ComOffset(BodyOffset):
+    magnitude: float = Field(0.1, ge=0.0, description="centre-of-mass shift uniform in +- this per axis [m]")
 
 
 class Push(_Section):
@@ -147,16 +176,16 @@ class InitPose(_Section):
 class RandomizationConfig(_Section):
     """Domain randomisation; each term has ``enabled`` (facts section 5, paper table 6)."""
 
-    friction: Range = Field(default_factory=lambda: Range(low=0.1, high=8.0))
-    added_mass_kg: BodyOffset = Field(default_factory=lambda: BodyOffset(magnitude=0.25))
-    com_offset_m: BodyOffset = Field(default_factory=lambda: BodyOffset(magnitude=0.1))
-    kp_scale: Range = Field(default_factory=lambda: Range(low=0.5, high=1.5))
-    kd_scale: Range = Field(default_factory=lambda: Range(low=0.5, high=1.5))
-    joint_damping: Range = Field(default_factory=lambda: Range(low=0.01, high=0.5))
-    joint_friction: Range = Field(default_factory=lambda: Range(low=0.0, high=0.05))
+    friction: FrictionRange = Field(default_factory=FrictionRange)
+    added_mass_kg: AddedMass = Field(default_factory=AddedMass)
+    com_offset_m: ComOffset = Field(default_factory=ComOffset)
+    kp_scale: GainScale = Field(default_factory=GainScale)
+    kd_scale: GainScale = Field(default_factory=GainScale)
+    joint_damping: DampingRange = Field(default_factory=DampingRange)
+    joint_friction: JointFrictionRange = Field(default_factory=JointFrictionRange)
     push: Push = Field(default_factory=Push)
     pose_jump: PoseJump = Field(default_factory=PoseJump)
-    pose_latency_s: Range = Field(default_factory=lambda: Range(low=0.0, high=0.02))
+    pose_latency_s: LatencyRange = Field(default_factory=LatencyRange)
     control_jitter: Jitter = Field(default_factory=Jitter)
     init_pose: InitPose = Field(default_factory=InitPose)
 

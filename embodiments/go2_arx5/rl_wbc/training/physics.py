@@ -50,7 +50,6 @@ class BatchedRobots:
         self.qpos, self.qvel, self.ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
         self.xpos, self.xmat, self.cfrc_ext = b.bind("xpos"), b.bind("xmat"), b.bind("cfrc_ext")
         self.site_xpos, self.site_xmat = b.bind("site_xpos"), b.bind("site_xmat")
-        ix = self.index
         self.q_default = embodiment.default_joint_positions()
         self.kp_nominal, self.kd_nominal = embodiment.kp.copy(), embodiment.kd.copy()
         self.kp = np.tile(self.kp_nominal, (num_envs, 1))  #: (N, 18) gains in force [N m/rad]

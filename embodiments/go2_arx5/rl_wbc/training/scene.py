@@ -6,6 +6,11 @@ The scene adds one accelerometer on the ``FL_foot`` site. Its reading is not use
 MuJoCo run ``mj_rnePostConstraint`` every step, which fills ``cfrc_ext`` (per-body contact
 wrenches), the only contact output that ``mujoco.batch`` can bind per simulation. Contact
 forces on bodies (termination, collisions, foot loading) are the norms of its force part.
+
+Friction cones are elliptic: with MuJoCo's default pyramidal cones the standing robot sinks
+into the floor once the friction coefficient reaches about 2 (at 8, the top of the
+randomisation range, it lies on the floor); elliptic cones hold it at every coefficient and
+cost no measurable speed here.
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from core import geometry as geo
 from core.interfaces.embodiment import Embodiment
 from core.interfaces.task import Task
 from core.sim.scene import compile_scene
@@ -32,9 +38,7 @@ class TrainingFloor(Task):
 
     def build_scene(self) -> mujoco.MjSpec:
         spec = mujoco.MjSpec()
-        spec.worldbody.add_geom(
-            name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[FLOOR_HALF_SIZE_M, FLOOR_HALF_SIZE_M, 0.1]
-        )
+        spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[FLOOR_HALF_SIZE_M, FLOOR_HALF_SIZE_M, 0.1])
         spec.add_sensor(
             name="wbc_floor_force_probe", type=mujoco.mjtSensor.mjSENS_ACCELEROMETER,
             objtype=mujoco.mjtObj.mjOBJ_SITE, objname="FL_foot",
@@ -85,6 +89,7 @@ class SceneIndex:
 def build_training_model(embodiment: Go2Arx5) -> tuple[mujoco.MjModel, SceneIndex]:
     """Compile the training world and resolve its :class:`SceneIndex`."""
     model, _ = compile_scene(TrainingFloor(), embodiment)
+    model.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC  # pyramidal cones let the robot sink at friction >= 2
     joints = [model.joint(n) for n in embodiment.joint_names]
     base = model.body(embodiment.base_body)
     base_jnt = int(model.body_jntadr[base.id])
@@ -105,3 +110,12 @@ def build_training_model(embodiment: Go2Arx5) -> tuple[mujoco.MjModel, SceneInde
         floor_geom=floor,
     )
     return model, index
+
+
+def nominal_tcp_pose(model: mujoco.MjModel, index: SceneIndex, q_default: np.ndarray) -> np.ndarray:
+    """``T_world_tcp`` ``(4, 4)`` of the robot standing at its placement in the default pose."""
+    data = mujoco.MjData(model)
+    data.qpos[index.qpos_adr] = q_default
+    mujoco.mj_kinematics(model, data)
+    s = index.tcp_site
+    return geo.make_transform(data.site_xmat[s].reshape(3, 3), data.site_xpos[s])

@@ -1,0 +1,170 @@
+"""Training trajectories: the random recipe, the pushing recipe and recorded (UMI-like) files.
+
+All come out at 200 Hz in the world frame of the training scene, starting at (or blending in
+from) the robot's nominal start TCP pose ``T_start`` (default stance at the origin, facing +x).
+
+* **random** (facts: 400 x 15 s): waypoints with ``x, y`` uniform within ``+-xy_half_range_m``
+  of the start TCP, height ``z`` uniform in ``z_range_m`` above the floor, orientation the start
+  orientation turned by a uniformly random axis and an angle up to ``max_tilt_rad``; each segment
+  runs at a mean speed uniform in ``speed_range_m_s`` (and at most ``max_angular_speed_rad_s``)
+  with a minimum-jerk profile (at rest at every waypoint). The orientation range is not in the
+  facts; it is this project's choice.
+* **pushing** (facts: 200 x 10 s): down from the start pose to ``height_m`` in ``descend_s``
+  (minimum jerk), then straight along +x at constant speed for a distance uniform in
+  ``distance_range_m``, orientation held.
+* **umi**: a ``.npz`` of recorded TCP trajectories (see :func:`load_recorded`), translated so
+  the first recorded position is the start TCP position, orientations as recorded (the file's
+  frame must be gravity-aligned, z up), preceded by a ``lead_in_s`` blend from ``T_start``.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from core import geometry as geo
+from core.errors import TrajectoryError
+from embodiments.go2_arx5.rl_wbc.training.config import PushingRecipe, RandomRecipe, TrajectoryConfig
+from embodiments.go2_arx5.rl_wbc.training.trajectory_bank import TRAJECTORY_DT, TRAJECTORY_RATE_HZ, TrajectoryBank
+
+MIN_SEGMENT_S = 0.2  # shortest waypoint-to-waypoint segment [s]
+RATE_TOLERANCE_HZ = 1e-3
+
+
+def _min_jerk(tau: np.ndarray) -> np.ndarray:
+    return tau**3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
+
+
+def _sample_knots(
+    knot_t: np.ndarray, knot_p: np.ndarray, knot_q: np.ndarray, duration_s: float, linear: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sample piecewise segments between knots at 200 Hz on ``[0, duration_s]``.
+
+    Each segment uses a minimum-jerk time profile, or a linear one where ``linear[i]``.
+    """
+    t = np.arange(int(round(duration_s / TRAJECTORY_DT)) + 1) * TRAJECTORY_DT
+    seg = np.clip(np.searchsorted(knot_t, t, side="right") - 1, 0, len(knot_t) - 2)
+    tau = np.clip((t - knot_t[seg]) / (knot_t[seg + 1] - knot_t[seg]), 0.0, 1.0)
+    s = _min_jerk(tau) if linear is None else np.where(linear[seg], tau, _min_jerk(tau))
+    p = knot_p[seg] + s[:, None] * (knot_p[seg + 1] - knot_p[seg])
+    q = geo.quat_slerp(knot_q[seg], knot_q[seg + 1], s)
+    return p, q
+
+
+def _random_rotation(rng: np.random.Generator, max_angle: float) -> np.ndarray:
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    return geo.rotvec_to_matrix(axis * rng.uniform(0.0, max_angle))
+
+
+def random_trajectory(rng: np.random.Generator, r: RandomRecipe, T_start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One trajectory of the random recipe (module docstring)."""
+    p0, R0 = T_start[:3, 3], T_start[:3, :3]
+    times, ps, Rs = [0.0], [p0], [R0]
+    while times[-1] < r.duration_s:
+        p = np.array([p0[0] + rng.uniform(-r.xy_half_range_m, r.xy_half_range_m),
+                      p0[1] + rng.uniform(-r.xy_half_range_m, r.xy_half_range_m), rng.uniform(*r.z_range_m)])  # fmt: skip
+        R = _random_rotation(rng, r.max_tilt_rad) @ R0
+        speed = rng.uniform(*r.speed_range_m_s)
+        angle = float(geo.geodesic_angle(R, Rs[-1]))
+        duration = max(np.linalg.norm(p - ps[-1]) / speed, angle / r.max_angular_speed_rad_s, MIN_SEGMENT_S)
+        times.append(times[-1] + duration)
+        ps.append(p)
+        Rs.append(R)
+    return _sample_knots(np.array(times), np.array(ps), geo.matrix_to_quat(np.array(Rs)), r.duration_s)
+
+
+def pushing_trajectory(rng: np.random.Generator, r: PushingRecipe, T_start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One trajectory of the pushing recipe (module docstring)."""
+    p0 = T_start[:3, 3]
+    down = np.array([p0[0], p0[1], r.height_m])
+    end = down + np.array([rng.uniform(*r.distance_range_m), 0.0, 0.0])
+    t1 = min(r.descend_s, 0.5 * r.duration_s)
+    q0 = geo.matrix_to_quat(T_start[:3, :3])
+    knots_t = np.array([0.0, t1, r.duration_s])
+    return _sample_knots(knots_t, np.array([p0, down, end]), np.array([q0, q0, q0]), r.duration_s,
+                         linear=np.array([False, True]))  # fmt: skip
+
+
+def load_recorded(path: str | Path) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Read recorded TCP trajectories: ``[(positions (T, 3), quats (T, 4))]``.
+
+    The ``.npz`` (read with ``allow_pickle=False``) holds ``ee_pos`` ``(T, 3)`` [m] and
+    ``ee_axis_angle`` ``(T, 3)`` [rad] (rotation vectors), all trajectories concatenated;
+    ``episode_ends`` ``(M,)`` the end index of each (optional: one trajectory); and
+    ``frequency_hz`` (0-d), which must be 200 (resample other rates before training).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise TrajectoryError(f"trajectory file {path} does not exist")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile, AttributeError) as exc:
+        raise TrajectoryError(f"{path}: not a readable .npz (pickles are refused): {exc}") from None
+    missing = [k for k in ("ee_pos", "ee_axis_angle", "frequency_hz") if k not in arrays]
+    if missing:
+        raise TrajectoryError(f"{path}: missing arrays {missing}; needs ee_pos (T,3), ee_axis_angle (T,3), "
+                              "frequency_hz and optionally episode_ends (M,)")  # fmt: skip
+    rate = arrays["frequency_hz"]
+    if rate.shape != () or abs(float(rate) - TRAJECTORY_RATE_HZ) > RATE_TOLERANCE_HZ:
+        raise TrajectoryError(f"{path}: frequency_hz is {rate}, trajectories must be sampled at "
+                              f"{TRAJECTORY_RATE_HZ:g} Hz; resample them first")  # fmt: skip
+    pos, rotvec = arrays["ee_pos"], arrays["ee_axis_angle"]
+    for name, arr in (("ee_pos", pos), ("ee_axis_angle", rotvec)):
+        if arr.ndim != 2 or arr.shape[1] != 3:
+            raise TrajectoryError(f"{path}: {name} must have shape (T, 3), got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise TrajectoryError(f"{path}: {name} contains NaN or Inf")
+    if pos.shape != rotvec.shape:
+        raise TrajectoryError(f"{path}: ee_pos {pos.shape} and ee_axis_angle {rotvec.shape} differ in length")
+    ends = arrays.get("episode_ends", np.array([pos.shape[0]]))
+    if ends.ndim != 1 or ends.size == 0 or np.any(np.diff(ends) <= 0) or ends[0] <= 1 or ends[-1] != pos.shape[0]:
+        raise TrajectoryError(f"{path}: episode_ends must be increasing end indices ending at {pos.shape[0]}, got {ends}")
+    starts = np.concatenate([[0], ends[:-1]])
+    if np.any(ends - starts < 2):
+        raise TrajectoryError(f"{path}: every trajectory needs at least 2 samples")
+    quats = geo.rotvec_to_quat(rotvec)
+    return [(pos[a:b].astype(np.float64), quats[a:b]) for a, b in zip(starts, ends)]
+
+
+def save_recorded(path: str | Path, trajectories: list[tuple[np.ndarray, np.ndarray]]) -> Path:
+    """Write ``[(ee_pos (T, 3) [m], ee_axis_angle (T, 3) [rad])]`` (200 Hz) in the format of :func:`load_recorded`."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    pos = np.concatenate([np.asarray(p, float) for p, _ in trajectories])
+    rotvec = np.concatenate([np.asarray(r, float) for _, r in trajectories])
+    ends = np.cumsum([len(p) for p, _ in trajectories])
+    with path.open("wb") as f:
+        np.savez(f, ee_pos=pos, ee_axis_angle=rotvec, episode_ends=ends, frequency_hz=np.array(TRAJECTORY_RATE_HZ))
+    return path
+
+
+def anchor_recorded(pos: np.ndarray, quat: np.ndarray, T_start: np.ndarray, lead_in_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Translate a recorded trajectory onto the start TCP and prepend the lead-in blend."""
+    pos = pos - pos[0] + T_start[:3, 3]
+    if lead_in_s <= 0.0:
+        return pos, quat
+    q0 = geo.matrix_to_quat(T_start[:3, :3])
+    p_in, q_in = _sample_knots(np.array([0.0, lead_in_s]), np.array([T_start[:3, 3], pos[0]]),
+                               np.array([q0, quat[0]]), lead_in_s)  # fmt: skip
+    return np.concatenate([p_in[:-1], pos]), np.concatenate([q_in[:-1], quat])
+
+
+def build_bank(cfg: TrajectoryConfig, T_start: np.ndarray) -> TrajectoryBank:
+    """All enabled sources in one bank (reproducible from ``cfg.seed``)."""
+    rng = np.random.default_rng(cfg.seed)
+    items, sources = [], []
+    for _ in range(cfg.random.count):
+        items.append(random_trajectory(rng, cfg.random, T_start))
+        sources.append("random")
+    for _ in range(cfg.pushing.count):
+        items.append(pushing_trajectory(rng, cfg.pushing, T_start))
+        sources.append("pushing")
+    if cfg.umi.path is not None:
+        for p, q in load_recorded(cfg.umi.path):
+            items.append(anchor_recorded(p, q, T_start, cfg.umi.lead_in_s))
+            sources.append("umi")
+    return TrajectoryBank.from_list(items, sources)
