@@ -28,6 +28,14 @@ console = make_console()
 EXTRA_GROUPS: dict[str, tuple[str, str]] = {
     "policy": ("policies.umi_diffusion.commands", "inspect and convert UMI diffusion-policy checkpoints"),
 }
+#: module whose ``add_subcommands(subparsers)`` adds these top-level commands -> {command: help}
+EXTRA_PROVIDERS: dict[str, dict[str, str]] = {
+    "embodiments.go2_arx5.rl_wbc.commands": {
+        "train-wbc": "train the learned whole-body controller (rsl-rl PPO on MuJoCo)",
+        "export-wbc": "export an rsl-rl checkpoint to the numpy .npz policy",
+        "eval-wbc": "evaluate an exported whole-body policy in the batched training env",
+    },
+}
 #: command -> (module with ``add_arguments(parser)`` and ``run(args)``, help); imported only when used
 EXTRA_COMMANDS: dict[str, tuple[str, str]] = {
     "eval-controller": ("embodiments.go2_arx5.evaluation", "tracking metrics of a whole-body controller (paper Table 1)"),
@@ -168,6 +176,12 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
         group = sub.add_parser(name, help=help_text)
         if wanted == name:
             importlib.import_module(module).add_subcommands(group.add_subparsers(dest=f"{name}_command", required=True))
+    for module, commands in EXTRA_PROVIDERS.items():
+        if wanted in commands:
+            importlib.import_module(module).add_subcommands(sub)
+        else:
+            for name, help_text in commands.items():
+                sub.add_parser(name, help=help_text)
     for name, (module, help_text) in EXTRA_COMMANDS.items():
         command = sub.add_parser(name, help=help_text, description=help_text)
         if wanted == name:
