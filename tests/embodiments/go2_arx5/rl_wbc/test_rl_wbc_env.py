@@ -131,3 +131,19 @@ def test_a_target_takes_effect_after_the_motor_delay():
     robots.step()
     assert np.abs(q_after_hold - q0).max() < 0.05  # barely moved: still holding q0
     assert np.mean(robots.q[0] - q_after_hold) > 0.02  # now pulled towards q0 + 0.3
+
+
+def test_optional_fall_termination_on_base_height_and_tilt():
+    low = make_env(2, randomization=QUIET, termination={"min_base_height_m": 0.33})
+    T = low.T_base_nominal.copy()  # base at about 0.32 m: under the limit from the first step
+    T[2, 3] = 0.6
+    low.robots.reset(np.array([1]), low.q_default[None], T[None])  # robot 1 starts in the air, above it
+    _, _, dones, extras = low.step(torch.zeros(2, 18))
+    assert dones.tolist() == [1, 0] and extras["time_outs"].tolist() == [False, False]
+    tilt = make_env(1, randomization=QUIET, termination={"max_base_tilt_rad": 0.2})
+    T = tilt.T_base_nominal.copy()
+    T[:3, :3] = geo.rotvec_to_matrix([0.3, 0.0, 0.0])
+    T[2, 3] = 0.45
+    tilt.robots.reset(np.array([0]), tilt.q_default[None], T[None])
+    assert tilt.step(torch.zeros(1, 18))[2].tolist() == [1]
+    assert make_env(1, randomization=QUIET).step(torch.zeros(1, 18))[2].tolist() == [0]
