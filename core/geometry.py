@@ -236,15 +236,12 @@ def transform_to_pose(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def invert_transform(T: np.ndarray) -> np.ndarray:
     """Inverse of a rigid transform, using ``R^T`` (no general matrix inverse)."""
     T = _as_array(T, (4, 4), "transform")
-    if T.ndim == 2:  # fast path for the 50 Hz controllers: one transform
-        out = np.empty((4, 4))
-        Rt = T[:3, :3].T
-        out[:3, :3] = Rt
-        out[:3, 3] = -Rt @ T[:3, 3]
-        out[3] = (0.0, 0.0, 0.0, 1.0)
-        return out
+    out = np.empty(T.shape)
     Rt = np.swapaxes(T[..., :3, :3], -1, -2)
-    return make_transform(Rt, -np.einsum("...ij,...j->...i", Rt, T[..., :3, 3]))
+    out[..., :3, :3] = Rt
+    out[..., :3, 3] = -(Rt @ T[..., :3, 3, None])[..., 0]
+    out[..., 3, :] = (0.0, 0.0, 0.0, 1.0)
+    return out
 
 
 def relative_transform(T_ref: np.ndarray, T: np.ndarray) -> np.ndarray:
