@@ -38,6 +38,14 @@ TINY_UNET = ((8, 16, 32), 8)
 #: UMI's sizes: ViT-B/16 CLIP and the 256/512/1024 U-Net with a 128-wide step embedding
 UMI_VIT_NAME = "vit_base_patch16_clip_224.openai"
 UMI_UNET = ((256, 512, 1024), 128)
+#: a CPU-trainable U-Net (the tiny one is for tests: too narrow to learn a task)
+SMALL_UNET = ((24, 48, 96), 32)
+#: size name -> (ViT model name, (U-Net down dims, step embedding width))
+SIZES = {
+    "tiny": (TINY_VIT_NAME, TINY_UNET),
+    "small": (TINY_VIT_NAME, SMALL_UNET),
+    "umi": (UMI_VIT_NAME, UMI_UNET),
+}
 
 #: plausible per-field ranges for the random normalisers: (low, high) of the training data
 _FIELD_RANGES = {
@@ -49,8 +57,9 @@ _FIELD_RANGES = {
 
 
 def fixture_cfg(size: str = "tiny", **cfg_kwargs: Any):
-    """The UMI config of a fixture: ``"tiny"`` (CPU) or ``"umi"`` (ViT-B/16, UMI's U-Net)."""
-    name, (dims, embed) = (TINY_VIT_NAME, TINY_UNET) if size == "tiny" else (UMI_VIT_NAME, UMI_UNET)
+    """The UMI config of a fixture: ``"tiny"`` (tests), ``"small"`` (CPU training) or ``"umi"``
+    (ViT-B/16, UMI's U-Net)."""
+    name, (dims, embed) = SIZES[size]
     kwargs = {"model_name": name, "down_dims": dims, "diffusion_step_embed_dim": embed} | cfg_kwargs
     return make_umi_cfg(**kwargs)
 
@@ -59,7 +68,7 @@ def fixture_spec(size: str = "tiny", **cfg_kwargs: Any) -> PolicySpec:
     """The :class:`PolicySpec` of a fixture config (see :func:`fixture_cfg`)."""
     cfg = fixture_cfg(size, **cfg_kwargs)
     resolved = resolve_config(OmegaConf.to_container(cfg, resolve=False))
-    return PolicySpec.from_config(resolved, TINY_VIT if size == "tiny" else VIT_B16_CLIP_224)
+    return PolicySpec.from_config(resolved, VIT_B16_CLIP_224 if size == "umi" else TINY_VIT)
 
 
 def _fit_normalizer(model: UmiDiffusionModel) -> None:

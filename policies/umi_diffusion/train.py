@@ -36,7 +36,7 @@ from core.errors import ConfigError
 from policies.umi_diffusion.augment import ImageTransform
 from policies.umi_diffusion.checkpoint_writer import write_umi_checkpoint
 from policies.umi_diffusion.dataset import UmiDataset, make_sample, open_dataset
-from policies.umi_diffusion.fixtures import TINY_VIT, fixture_cfg
+from policies.umi_diffusion.fixtures import SIZES, TINY_VIT, fixture_cfg
 from policies.umi_diffusion.interpolation import resolve_config
 from policies.umi_diffusion.model import UmiDiffusionModel
 from policies.umi_diffusion.spec import PolicySpec
@@ -126,12 +126,12 @@ def train_policy(
     log: Callable[[str], None] | None = print,
 ) -> TrainResult:
     """Train on ``dataset`` (UMI zarr layout, see :mod:`.dataset`) and write the UMI checkpoint ``out``."""
-    if size not in ("tiny", "umi"):
-        raise ConfigError(f"size must be 'tiny' or 'umi', got {size!r}")
+    if size not in SIZES:
+        raise ConfigError(f"size must be one of {', '.join(SIZES)}, got {size!r}")
     t0 = time.perf_counter()
     ds = open_dataset(dataset)
     image = int(ds.images.shape[1])
-    vit = replace(TINY_VIT if size == "tiny" else VIT_B16_CLIP_224, img_size=image)
+    vit = replace(VIT_B16_CLIP_224 if size == "umi" else TINY_VIT, img_size=image)
     if image % vit.patch_size:
         raise ConfigError(f"dataset images are {image} px, not a multiple of the ViT patch ({vit.patch_size} px)")
     cfg = fixture_cfg(size, image_size=image, dataset_path=str(dataset))
@@ -182,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("out", type=Path, help="output .ckpt")
     parser.add_argument("--steps", type=int, default=1000)
     parser.add_argument("--batch-size", type=int, default=16)
-    parser.add_argument("--size", choices=("tiny", "umi"), default="tiny")
+    parser.add_argument("--size", choices=tuple(SIZES), default="small")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
