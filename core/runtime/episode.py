@@ -204,13 +204,14 @@ class Episode:
                     else:
                         command = self.safety.limit(p.controller.step(state, reading, decision.preview), state)
                     self.actuator.set_command(command)
+                    T_task_tcp = self.true_T_task_tcp()
                     if preview is not None:
                         T_target = self.buffer.current.sample_transforms(t)[0]
-                        self.metrics.add(self.true_T_task_tcp(), T_target)
+                        self.metrics.add(T_task_tcp, T_target)
                         if log is not None:
                             log.target(t, T_target)
                     if log is not None:
-                        log.tcp(t, self.true_T_task_tcp())
+                        log.tcp(t, T_task_tcp)
                         log.joints(t, state.q, state.qd, state.tau)
                         log.odometry(t, reading.stamp, reading.T_task_base, reading.valid)
                 self.actuator.apply()

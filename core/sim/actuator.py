@@ -45,12 +45,11 @@ class CommandDelay:
         return self.active
 
 
-class JointActuator(SimActuator):
-    """Base class: ``embodiment.joint_names`` are MuJoCo joint names (1-DoF each).
-
-    Subclasses implement :meth:`apply` and may use ``self.command`` (the command in force
-    after the delay), ``self.qpos_adr``/``self.dof_adr`` ``(n,)`` index arrays and
-    ``self.gripper_ctrl`` (actuator index of ``gripper`` or -1).
+class MujocoActuator(SimActuator):
+    """What every MuJoCo actuator shares: the command latch with its delay, the gripper, and the
+    base and TCP poses. Subclasses say what the "joints" are (:class:`JointActuator`: MuJoCo
+    joints; a floating gripper: its pose coordinates) and implement the rest of
+    :class:`~core.interfaces.embodiment.SimActuator`.
     """
 
     def __init__(
@@ -59,9 +58,6 @@ class JointActuator(SimActuator):
         self.embodiment = embodiment
         self.model = model
         self.data = data
-        joints = [model.joint(name) for name in embodiment.joint_names]
-        self.qpos_adr = np.array([j.qposadr[0] for j in joints], dtype=np.int64)
-        self.dof_adr = np.array([j.dofadr[0] for j in joints], dtype=np.int64)
         self.base_id = model.body(embodiment.base_body).id
         self.tcp_id = model.site(embodiment.tcp_site).id
         self.gripper_ctrl = _actuator_id(model, "gripper")
@@ -69,10 +65,6 @@ class JointActuator(SimActuator):
             [model.joint(n).qposadr[0] for n in ("finger_left", "finger_right") if _joint_id(model, n) >= 0],
             dtype=np.int64,
         )
-        base_jnt = model.body_jntadr[self.base_id]
-        self.free_base = base_jnt >= 0 and model.jnt_type[base_jnt] == mujoco.mjtJoint.mjJNT_FREE
-        self.base_qpos = int(model.jnt_qposadr[base_jnt]) if self.free_base else -1
-        self.base_dof = int(model.jnt_dofadr[base_jnt]) if self.free_base else -1
         self.delay = CommandDelay(motor_delay_s)
 
     # --- commands -----------------------------------------------------------------------
@@ -103,6 +95,27 @@ class JointActuator(SimActuator):
 
     def T_world_tcp(self) -> np.ndarray:
         return geo.make_transform(self.data.site_xmat[self.tcp_id].reshape(3, 3), self.data.site_xpos[self.tcp_id])
+
+
+class JointActuator(MujocoActuator):
+    """Base class: ``embodiment.joint_names`` are MuJoCo joint names (1-DoF each).
+
+    Subclasses implement :meth:`apply` and may use ``self.command`` (the command in force
+    after the delay), ``self.qpos_adr``/``self.dof_adr`` ``(n,)`` index arrays and
+    ``self.gripper_ctrl`` (actuator index of ``gripper`` or -1).
+    """
+
+    def __init__(
+        self, embodiment: Embodiment, model: mujoco.MjModel, data: mujoco.MjData, motor_delay_s: float = 0.0
+    ) -> None:
+        super().__init__(embodiment, model, data, motor_delay_s)
+        joints = [model.joint(name) for name in embodiment.joint_names]
+        self.qpos_adr = np.array([j.qposadr[0] for j in joints], dtype=np.int64)
+        self.dof_adr = np.array([j.dofadr[0] for j in joints], dtype=np.int64)
+        base_jnt = model.body_jntadr[self.base_id]
+        self.free_base = base_jnt >= 0 and model.jnt_type[base_jnt] == mujoco.mjtJoint.mjJNT_FREE
+        self.base_qpos = int(model.jnt_qposadr[base_jnt]) if self.free_base else -1
+        self.base_dof = int(model.jnt_dofadr[base_jnt]) if self.free_base else -1
 
     def read_state(self, t: float) -> RobotState:
         d = self.data

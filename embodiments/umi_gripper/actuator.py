@@ -16,37 +16,25 @@ import mujoco
 import numpy as np
 
 from core import geometry as geo
-from core.sim.actuator import CommandDelay, JointActuator
+from core.sim.actuator import MujocoActuator
 from core.values import JointCommand, RobotState
 from embodiments.umi_gripper.embodiment import UmiGripper, pose_to_q, q_to_pose
 
 
-class HandActuator(JointActuator):
-    """See the module docstring. Joints are virtual: the pose is read from the free body.
-
-    It reuses :class:`JointActuator`'s command latching and gripper handling, but not its
-    joint addressing (there are no MuJoCo joints behind the pose coordinates).
-    """
+class HandActuator(MujocoActuator):
+    """See the module docstring. Joints are virtual: the pose is read from the free body."""
 
     def __init__(self, embodiment: UmiGripper, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        self.embodiment = embodiment
-        self.model = model
-        self.data = data
+        super().__init__(embodiment, model, data)
         self.options = embodiment.options
-        self.base_id = model.body(embodiment.base_body).id
         self.body_id = self.base_id  # the wrench acts on the hand, which carries the gripper
-        self.tcp_id = model.site(embodiment.tcp_site).id
-        self.gripper_ctrl = model.actuator("gripper").id
-        self.finger_qpos = np.array([model.joint(n).qposadr[0] for n in ("finger_left", "finger_right")])
         joint = model.joint("umi_hand_free")
         self.free_qpos, self.free_dof = int(joint.qposadr[0]), int(joint.dofadr[0])
-        self.free_base = False
         self.mass = float(model.body_subtreemass[self.base_id])
         self.gravity = model.opt.gravity.copy()
         # the fixed base frame: where the hand starts (qpos0 holds the placement)
         p0, q0 = model.qpos0[self.free_qpos : self.free_qpos + 3], model.qpos0[self.free_qpos + 3 : self.free_qpos + 7]
         self._T_world_base = geo.pose_to_transform(p0, q0)
-        self.delay = CommandDelay(0.0)
         self._target_of: JointCommand | None = None
         self._T_target = self._T_world_base
 
