@@ -29,7 +29,6 @@ Relative paths in options are relative to the current directory.
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -39,6 +38,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from core.errors import CompatibilityError, ConfigError, UnknownPluginError
 from core.registry import BuildContext, PluginEntry, Registry
 from core.runtime.safety import SafetyConfig
+from core.toml_file import read_toml
 
 
 class PluginChoice(BaseModel):
@@ -103,13 +103,7 @@ def parse_config(data: dict[str, Any], source: str = "<config>") -> RunConfig:
 
 def load_config(path: str | Path) -> RunConfig:
     """Read and validate a run config file."""
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"config file {path} does not exist; pass the path of a .toml run config (see configs/)")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: malformed TOML: {exc}; fix the syntax at that line") from None
+    data = read_toml(path, "config file", "pass the path of a .toml run config (see configs/)")
     return parse_config(data, str(path))
 
 

@@ -19,7 +19,6 @@ from __future__ import annotations
 import importlib
 import importlib.metadata
 import os
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,6 +30,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 from core import hookspecs
 from core.capabilities import Capability
 from core.errors import ConfigError, PluginError, UnknownPluginError
+from core.toml_file import read_toml
 
 ENTRY_POINT_GROUP = "mobilize.plugins"
 ENV_RESTRICT = "MOBILIZE_PLUGINS"
@@ -131,10 +131,7 @@ class Registry:
         sources: list[tuple[str, str, Callable[[], Any]]] = []
         if self.plugins_toml is not None:
             path = Path(self.plugins_toml)
-            try:
-                table = tomllib.loads(path.read_text())
-            except tomllib.TOMLDecodeError as exc:
-                raise ConfigError(f"{path}: malformed TOML: {exc}") from None
+            table = read_toml(path, "plugin list")
             for kind, names in table.items():
                 if kind not in hookspecs.KINDS:
                     raise PluginError(f"{path}: unknown plugin kind [{kind}]; valid kinds: {', '.join(hookspecs.KINDS)}")

@@ -8,13 +8,13 @@ Units: lengths m, angles rad, times s, forces N, masses kg.
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from core.errors import ConfigError
+from core.toml_file import read_toml
 from embodiments.go2_arx5.rl_wbc.observation import ObservationLayout
 
 
@@ -296,11 +296,5 @@ def parse_training_config(raw: dict, source: str = "<config>") -> TrainingConfig
 
 def load_training_config(path: str | Path) -> TrainingConfig:
     """Read and validate a TOML training config (nothing is built before this succeeds)."""
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"training config {path} does not exist; see embodiments/go2_arx5/rl_wbc/training/configs/")
-    try:
-        raw = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: malformed TOML: {exc}") from None
+    raw = read_toml(path, "training config", "see embodiments/go2_arx5/rl_wbc/training/configs/")
     return parse_training_config(raw, str(path))
