@@ -39,7 +39,7 @@ TINY_UNET = ((8, 16, 32), 8)
 UMI_VIT_NAME = "vit_base_patch16_clip_224.openai"
 UMI_UNET = ((256, 512, 1024), 128)
 #: a CPU-trainable U-Net (the tiny one is for tests: too narrow to learn a task)
-SMALL_UNET = ((24, 48, 96), 32)
+SMALL_UNET = ((16, 32, 64), 32)
 #: size name -> (ViT model name, (U-Net down dims, step embedding width))
 SIZES = {
     "tiny": (TINY_VIT_NAME, TINY_UNET),

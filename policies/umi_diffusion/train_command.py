@@ -14,7 +14,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=int, default=1000, help="optimiser steps")
     parser.add_argument("--batch-size", type=int, default=16)
     parser.add_argument("--size", choices=("tiny", "small", "umi"), default="small",
-                        help="tiny: test-sized; small: tiny ViT + a 24/48/96 U-Net that trains on a CPU; "
+                        help="tiny: test-sized; small: tiny ViT + a 16/32/64 U-Net that trains on a CPU; "
                              "umi: ViT-B/16 and UMI's U-Net")
     parser.add_argument("--device", default="cpu", help="cpu or cuda")
     parser.add_argument("--seed", type=int, default=0)
