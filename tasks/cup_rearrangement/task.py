@@ -49,8 +49,11 @@ FLOATING_TCP_START = np.array([-0.2, 0.0, 0.22])
 FIXED_MOUNT_X = -0.5
 #: a standing robot's base origin this far behind the table's near edge [m]: the front feet
 #: and shins stand under the table top (its underside is 0.19 m up at the default height),
-#: the body and thighs stay above it, so the far side of the 0.2 m placement disc is in reach
-LEGGED_STANDOFF = 0.10
+#: the body and thighs stay above it. The Go2 + ARX5 holding the cup over the saucer reaches
+#: from about 0.24 m to 0.60 m ahead of its base; 0.13 m puts the placement disc's centres
+#: (0.23-0.63 m ahead) in that band but for its very edges (scripted cup: 92 % over 50
+#: seeds; 88 % at 0.10 m, where saucers near the robot are out of reach, 90 % at 0.14 m)
+LEGGED_STANDOFF = 0.13
 #: an object lower than this below the table top has fallen off [m]
 FALLEN_Z = -0.05
 #: the handle's target direction in the task frame [rad] (+y)
