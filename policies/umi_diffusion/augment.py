@@ -28,8 +28,8 @@ from core.errors import CheckpointError
 #: ITU-R 601 luma weights (torchvision ``rgb_to_grayscale``)
 LUMA = (0.2989, 0.587, 0.114)
 MODES = ("umi", "deterministic")
-#: per hue sector, which of (v, t, p, q) is r, g and b
-_HSV_LUT = (torch.tensor([0, 3, 2, 2, 1, 0]), torch.tensor([1, 0, 0, 3, 2, 2]), torch.tensor([2, 2, 1, 0, 0, 3]))
+#: hue offsets (in sixths of a turn) of r, g and b in the closed-form HSV -> RGB
+_HSV_CHANNEL_OFFSETS = (5.0, 3.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -85,25 +85,34 @@ def gray(x: torch.Tensor) -> torch.Tensor:
 
 
 def rgb_to_hsv(x: torch.Tensor) -> torch.Tensor:
-    """RGB in [0, 1] -> HSV with hue in turns [0, 1)."""
+    """RGB in [0, 1] -> HSV with hue in turns [0, 1) (0 for greys; ties go to r, then g).
+
+    Written with arithmetic masks rather than ``torch.where``/``max(dim)``, which are several
+    times slower on a CPU for batches of images."""
     r, g, b = x.unbind(-3)
-    v, arg = x.max(dim=-3)
-    delta = v - x.min(dim=-3).values
-    safe = torch.where(delta > 0, delta, torch.ones_like(delta))
-    h = torch.where(arg == 0, ((g - b) / safe) % 6.0, torch.where(arg == 1, (b - r) / safe + 2.0, (r - g) / safe + 4.0))
-    h = torch.where(delta > 0, h / 6.0, torch.zeros_like(h)) % 1.0
-    s = torch.where(v > 0, delta / torch.where(v > 0, v, torch.ones_like(v)), torch.zeros_like(v))
+    v = torch.maximum(torch.maximum(r, g), b)
+    delta = v - torch.minimum(torch.minimum(r, g), b)
+    grey = (delta == 0).to(x.dtype)
+    d = delta + grey  # 1 where the hue is undefined (then every difference below is 0)
+    is_r = (v == r).to(x.dtype)
+    is_g = (v == g).to(x.dtype) * (1.0 - is_r)
+    is_b = 1.0 - is_r - is_g
+    h6 = is_r * ((g - b) / d) + is_g * ((b - r) / d + 2.0) + is_b * ((r - g) / d + 4.0)
+    h = ((h6 / 6.0) % 1.0) * (1.0 - grey)
+    s = delta / (v + (v == 0).to(x.dtype))
     return torch.stack([h, s, v], dim=-3)
 
 
 def hsv_to_rgb(x: torch.Tensor) -> torch.Tensor:
-    """Inverse of :func:`rgb_to_hsv`."""
+    """Inverse of :func:`rgb_to_hsv`, in closed form: channel ``c_n = v - v s clamp(min(k, 4 - k),
+    0, 1)`` with ``k = (n + 6 h) mod 6`` and ``n = 5, 3, 1`` for r, g, b (elementwise, no gathers)."""
     h, s, v = x.unbind(-3)
     h6 = (h % 1.0) * 6.0
-    sector = torch.floor(h6).long() % 6
-    f = h6 - torch.floor(h6)
-    candidates = torch.stack([v, v * (1 - s * (1 - f)), v * (1 - s), v * (1 - s * f)])  # v, t, p, q
-    channels = [torch.gather(candidates, 0, lut.to(sector.device)[sector][None])[0] for lut in _HSV_LUT]
+    vs = v * s
+    channels = []
+    for n in _HSV_CHANNEL_OFFSETS:
+        k = (h6 + n) % 6.0
+        channels.append(v - vs * torch.minimum(k, 4.0 - k).clamp(0.0, 1.0))
     return torch.stack(channels, dim=-3)
 
 

@@ -9,6 +9,7 @@ state-dict names and random weights at a size that runs on a CPU in milliseconds
 32 px patches on 224 px images (49 patches); the U-Net has levels 8/16/32 and an 8-wide step
 embedding (about 0.17 M parameters in all). Its name ``vit_tiny_patch32_clip_224`` follows
 timm's naming so that the head count is read the same way as for real checkpoints.
+:data:`SIZES` lists the sizes :mod:`.train` can train (``small`` is the CPU-trainable one).
 
 Run ``python -m policies.umi_diffusion.fixtures OUT.ckpt`` to write one.
 """
@@ -18,6 +19,7 @@ from __future__ import annotations
 import argparse
 import os
 import pickle
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -33,18 +35,29 @@ from policies.umi_diffusion.vit import VIT_B16_CLIP_224, ViTConfig
 
 TINY_VIT_NAME = "vit_tiny_patch32_clip_224"
 TINY_VIT = ViTConfig(img_size=224, patch_size=32, embed_dim=24, depth=2, num_heads=3, mlp_dim=96)
-#: U-Net of the tiny fixture: (down dims, step embedding width)
-TINY_UNET = ((8, 16, 32), 8)
-#: UMI's sizes: ViT-B/16 CLIP and the 256/512/1024 U-Net with a 128-wide step embedding
+#: a CPU-trainable encoder: 16 px patches (a 6 x 6 grid on 96 px images, 14 x 14 on 224), width 48, 2 blocks
+#: of 6 heads; the size word of its name gives the heads
+SMALL_VIT_NAME = "vit_small_patch16_clip_224"
+SMALL_VIT = ViTConfig(img_size=224, patch_size=16, embed_dim=48, depth=2, num_heads=6, mlp_dim=192)
 UMI_VIT_NAME = "vit_base_patch16_clip_224.openai"
-UMI_UNET = ((256, 512, 1024), 128)
-#: a CPU-trainable U-Net (the tiny one is for tests: too narrow to learn a task)
-SMALL_UNET = ((16, 32, 64), 32)
-#: size name -> (ViT model name, (U-Net down dims, step embedding width))
+
+
+@dataclass(frozen=True)
+class PolicySize:
+    """A network size: the image encoder (timm name and architecture) and the U-Net."""
+
+    vit_name: str
+    vit: ViTConfig
+    down_dims: tuple[int, ...]
+    step_embed_dim: int
+
+
+#: size name -> network. ``tiny``: for tests (too narrow to learn a task); ``small``: trains on
+#: a CPU; ``umi``: ViT-B/16 CLIP and the 256/512/1024 U-Net with a 128-wide step embedding
 SIZES = {
-    "tiny": (TINY_VIT_NAME, TINY_UNET),
-    "small": (TINY_VIT_NAME, SMALL_UNET),
-    "umi": (UMI_VIT_NAME, UMI_UNET),
+    "tiny": PolicySize(TINY_VIT_NAME, TINY_VIT, (8, 16, 32), 8),
+    "small": PolicySize(SMALL_VIT_NAME, SMALL_VIT, (16, 32, 64), 32),
+    "umi": PolicySize(UMI_VIT_NAME, VIT_B16_CLIP_224, (256, 512, 1024), 128),
 }
 
 #: plausible per-field ranges for the random normalisers: (low, high) of the training data
@@ -59,8 +72,9 @@ _FIELD_RANGES = {
 def fixture_cfg(size: str = "tiny", **cfg_kwargs: Any):
     """The UMI config of a fixture: ``"tiny"`` (tests), ``"small"`` (CPU training) or ``"umi"``
     (ViT-B/16, UMI's U-Net)."""
-    name, (dims, embed) = SIZES[size]
-    kwargs = {"model_name": name, "down_dims": dims, "diffusion_step_embed_dim": embed} | cfg_kwargs
+    net = SIZES[size]
+    kwargs = {"model_name": net.vit_name, "down_dims": net.down_dims, "diffusion_step_embed_dim": net.step_embed_dim}
+    kwargs |= cfg_kwargs
     return make_umi_cfg(**kwargs)
 
 
@@ -68,7 +82,7 @@ def fixture_spec(size: str = "tiny", **cfg_kwargs: Any) -> PolicySpec:
     """The :class:`PolicySpec` of a fixture config (see :func:`fixture_cfg`)."""
     cfg = fixture_cfg(size, **cfg_kwargs)
     resolved = resolve_config(OmegaConf.to_container(cfg, resolve=False))
-    return PolicySpec.from_config(resolved, VIT_B16_CLIP_224 if size == "umi" else TINY_VIT)
+    return PolicySpec.from_config(resolved, SIZES[size].vit)
 
 
 def _fit_normalizer(model: UmiDiffusionModel) -> None:
@@ -144,7 +158,7 @@ def write_fixture_checkpoint(
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="write a random-weight UMI-layout checkpoint")
     parser.add_argument("out", type=Path)
-    parser.add_argument("--size", choices=("tiny", "umi"), default="tiny")
+    parser.add_argument("--size", choices=tuple(SIZES), default="tiny")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     print(write_fixture_checkpoint(args.out, args.size, args.seed))

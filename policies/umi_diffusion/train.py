@@ -2,13 +2,19 @@
 
 ``train_policy(dataset, out)`` reproduces UMI's recipe at a configurable size:
 
-* architecture: ViT encoder (CLS token) + ConditionalUnet1D, ``size="tiny"`` (CPU: width-24
-  ViT with 32 px patches, U-Net 8/16/32) or ``"umi"`` (ViT-B/16 CLIP, 256/512/1024), randomly
-  initialised (no pretrained CLIP weights here);
+* architecture: ViT encoder (CLS token) + ConditionalUnet1D at one of
+  :data:`~.fixtures.SIZES`: ``"tiny"`` (tests), ``"small"`` (CPU: width-48 ViT with 16 px
+  patches, U-Net 16/32/64) or ``"umi"`` (ViT-B/16 CLIP, 256/512/1024), randomly initialised
+  (no pretrained CLIP weights here);
 * normaliser fitted like UMI's dataset: positions and gripper widths range-normalised to
   [-1, 1], rotations (rot6d) and images identity;
-* loss: epsilon MSE with input perturbation 0.1 (:meth:`~.model.UmiDiffusionModel.compute_loss`),
-  the encoder's random crop + colour jitter applied to training images;
+* loss: MSE with input perturbation 0.1 (:meth:`~.model.UmiDiffusionModel.compute_loss`), the
+  encoder's random crop + colour jitter applied to training images. The target is the noise
+  (``prediction_type="epsilon"``, UMI's setting) or the clean action chunk (``"sample"``, the
+  other setting of the same scheduler). At CPU budgets ``"sample"`` is far better: on one
+  demonstration, 1,500 steps of the small U-Net give DDIM samples 1.0 cm from the demonstrated
+  positions with ``"sample"`` and 12 cm with ``"epsilon"`` (whose samples need a converged
+  noise predictor at the small-noise end);
 * AdamW (lr 3e-4, betas 0.95/0.999, weight decay 1e-6), linear warm-up then cosine decay;
 * EMA of the weights with UMI's schedule ``decay = 1 - (1 + step)^-0.75`` capped at 0.9999
   (non-trainable parameters such as the normaliser are copied);
@@ -36,16 +42,17 @@ from core.errors import ConfigError
 from policies.umi_diffusion.augment import ImageTransform
 from policies.umi_diffusion.checkpoint_writer import write_umi_checkpoint
 from policies.umi_diffusion.dataset import UmiDataset, make_sample, open_dataset
-from policies.umi_diffusion.fixtures import SIZES, TINY_VIT, fixture_cfg
+from policies.umi_diffusion.fixtures import SIZES, fixture_cfg
 from policies.umi_diffusion.interpolation import resolve_config
 from policies.umi_diffusion.model import UmiDiffusionModel
 from policies.umi_diffusion.spec import PolicySpec
-from policies.umi_diffusion.vit import VIT_B16_CLIP_224
 
 #: UMI's EMA schedule (``cfg.ema``): decay = 1 - (1 + step / inv_gamma)^-power, clipped
 EMA_POWER, EMA_INV_GAMMA, EMA_MAX_DECAY = 0.75, 1.0, 0.9999
 #: AdamW settings of UMI's config
 LR, BETAS, ADAM_EPS, WEIGHT_DECAY = 3.0e-4, (0.95, 0.999), 1.0e-8, 1.0e-6
+#: what the denoiser predicts (``noise_scheduler.prediction_type``)
+PREDICTION_TYPES = ("sample", "epsilon")
 #: a data range narrower than this is treated as constant (UMI's range_eps)
 RANGE_EPS = 1e-7
 
@@ -122,6 +129,7 @@ def train_policy(
     warmup_steps: int | None = None,
     device: str = "cpu",
     seed: int = 0,
+    prediction_type: str = "sample",
     log_every: int = 50,
     log: Callable[[str], None] | None = print,
 ) -> TrainResult:
@@ -131,10 +139,12 @@ def train_policy(
     t0 = time.perf_counter()
     ds = open_dataset(dataset)
     image = int(ds.images.shape[1])
-    vit = replace(VIT_B16_CLIP_224 if size == "umi" else TINY_VIT, img_size=image)
+    vit = replace(SIZES[size].vit, img_size=image)
     if image % vit.patch_size:
         raise ConfigError(f"dataset images are {image} px, not a multiple of the ViT patch ({vit.patch_size} px)")
-    cfg = fixture_cfg(size, image_size=image, dataset_path=str(dataset))
+    if prediction_type not in PREDICTION_TYPES:
+        raise ConfigError(f"prediction_type must be one of {', '.join(PREDICTION_TYPES)}, got {prediction_type!r}")
+    cfg = fixture_cfg(size, image_size=image, dataset_path=str(dataset), prediction_type=prediction_type)
     cfg.training.device, cfg.training.seed, cfg.training.max_train_steps = device, seed, steps
     spec = PolicySpec.from_config(resolve_config(OmegaConf.to_container(cfg, resolve=False)), vit, source=str(dataset))
     torch.manual_seed(seed)
@@ -177,19 +187,12 @@ def train_policy(
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``python -m policies.umi_diffusion.train``: the same arguments as ``mobilize train-policy``."""
+    from policies.umi_diffusion import train_command
+
     parser = argparse.ArgumentParser(description="train a UMI diffusion policy on a UMI-layout zarr dataset")
-    parser.add_argument("dataset", type=Path)
-    parser.add_argument("out", type=Path, help="output .ckpt")
-    parser.add_argument("--steps", type=int, default=1000)
-    parser.add_argument("--batch-size", type=int, default=16)
-    parser.add_argument("--size", choices=tuple(SIZES), default="small")
-    parser.add_argument("--device", default="cpu")
-    parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args(argv)
-    res = train_policy(args.dataset, args.out, steps=args.steps, batch_size=args.batch_size, size=args.size,
-                       device=args.device, seed=args.seed)  # fmt: skip
-    print(f"wrote {res.checkpoint} after {res.steps} steps in {res.seconds:.1f} s; final loss {res.losses[-1]:.4f}")
-    return 0
+    train_command.add_arguments(parser)
+    return train_command.run(parser.parse_args(argv))
 
 
 if __name__ == "__main__":

@@ -47,6 +47,7 @@ def make_umi_cfg(
     transforms: list[dict] | None | str = "umi",
     dataset_path: str = "data/dataset.zarr.zip",
     n_action_steps: int = 8,
+    prediction_type: str = "epsilon",
     **overrides: Any,
 ) -> DictConfig:
     """A UMI-structured config (see the module docstring); ``overrides`` replace top-level keys."""
@@ -98,7 +99,7 @@ def make_umi_cfg(
                 "clip_sample": True,
                 "set_alpha_to_one": True,
                 "steps_offset": 0,
-                "prediction_type": "epsilon",
+                "prediction_type": prediction_type,
             },
             "obs_encoder": {
                 "_target_": "diffusion_policy.model.vision.timm_obs_encoder.TimmObsEncoder",
