@@ -7,7 +7,12 @@
   patches, U-Net 16/32/64) or ``"umi"`` (ViT-B/16 CLIP, 256/512/1024), randomly initialised
   (no pretrained CLIP weights here);
 * normaliser fitted like UMI's dataset: positions and gripper widths range-normalised to
-  [-1, 1], rotations (rot6d) and images identity;
+  [-1, 1], images identity; rotations (rot6d, in the actions and the observations) identity as
+  in UMI (``rotation_normalizer="identity"``) or, by default, range-normalised too
+  (``"range"``, each dimension's span taken as at least :data:`ROTATION_MIN_SPAN`). With the
+  identity the rot6d errors weigh little in the loss (simulated demonstrations turn the TCP
+  about one axis only: the rot6d dimensions span 0.0-0.3), and a CPU-size policy's small
+  rotation bias at step 0, compounded at every re-plan, tilts the gripper over within seconds;
 * loss: MSE with input perturbation 0.1 (:meth:`~.model.UmiDiffusionModel.compute_loss`), the
   encoder's random crop + colour jitter applied to training images. The target is the noise
   (``prediction_type="epsilon"``, UMI's setting) or the clean action chunk (``"sample"``, the
@@ -53,6 +58,10 @@ EMA_POWER, EMA_INV_GAMMA, EMA_MAX_DECAY = 0.75, 1.0, 0.9999
 LR, BETAS, ADAM_EPS, WEIGHT_DECAY = 3.0e-4, (0.95, 0.999), 1.0e-8, 1.0e-6
 #: what the denoiser predicts (``noise_scheduler.prediction_type``)
 PREDICTION_TYPES = ("sample", "epsilon")
+#: how rotation dimensions are normalised (see the module docstring)
+ROTATION_NORMALIZERS = ("range", "identity")
+#: smallest span [rot6d units] a range-normalised rotation dimension is given
+ROTATION_MIN_SPAN = 0.1
 #: a data range narrower than this is treated as constant (UMI's range_eps)
 RANGE_EPS = 1e-7
 
@@ -65,9 +74,12 @@ class TrainResult:
     seconds: float = 0.0
 
 
-def _range_params(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """UMI's range normaliser to [-1, 1] (a constant dimension is centred instead)."""
+def _range_params(x: np.ndarray, min_span: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """UMI's range normaliser to [-1, 1] (a constant dimension is centred instead); a span
+    under ``min_span`` is widened to it about its centre."""
     lo, hi = x.min(axis=0), x.max(axis=0)
+    widen = np.maximum(min_span - (hi - lo), 0.0) / 2.0
+    lo, hi = lo - widen, hi + widen
     span = hi - lo
     flat = span < RANGE_EPS
     scale = np.where(flat, 1.0, 2.0 / np.where(flat, 1.0, span))
@@ -75,8 +87,15 @@ def _range_params(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return scale, offset
 
 
-def fit_normalizer(model: UmiDiffusionModel, samples: list[tuple[dict[str, np.ndarray], np.ndarray]]) -> None:
+def fit_normalizer(
+    model: UmiDiffusionModel,
+    samples: list[tuple[dict[str, np.ndarray], np.ndarray]],
+    rotation_normalizer: str = "range",
+) -> None:
     """Set the normaliser from training samples (see the module docstring)."""
+    if rotation_normalizer not in ROTATION_NORMALIZERS:
+        raise ConfigError(f"rotation_normalizer must be one of {', '.join(ROTATION_NORMALIZERS)}, got {rotation_normalizer!r}")
+    rotations = rotation_normalizer == "range"
     spec = model.spec
     with torch.no_grad():
         for name, fieldn in model.normalizer.params_dict.items():
@@ -90,8 +109,12 @@ def fit_normalizer(model: UmiDiffusionModel, samples: list[tuple[dict[str, np.nd
             if name == "action":
                 for sl in (slice(0, 3), slice(9, 10)):
                     scale[sl], offset[sl] = _range_params(x[:, sl])
+                if rotations:
+                    scale[3:9], offset[3:9] = _range_params(x[:, 3:9], ROTATION_MIN_SPAN)
             elif name in ("robot0_eef_pos", "robot0_gripper_width", "robot0_eef_pos_wrt_start"):
                 scale, offset = _range_params(x)
+            elif rotations and "_rot_" in name:
+                scale, offset = _range_params(x, ROTATION_MIN_SPAN)
             fieldn.scale.copy_(torch.as_tensor(scale, dtype=torch.float32))
             fieldn.offset.copy_(torch.as_tensor(offset, dtype=torch.float32))
             stats = {"min": x.min(0), "max": x.max(0), "mean": x.mean(0), "std": x.std(0)}
@@ -130,6 +153,7 @@ def train_policy(
     device: str = "cpu",
     seed: int = 0,
     prediction_type: str = "sample",
+    rotation_normalizer: str = "range",
     log_every: int = 50,
     log: Callable[[str], None] | None = print,
 ) -> TrainResult:
@@ -154,7 +178,7 @@ def train_policy(
     model = UmiDiffusionModel(spec, ImageTransform(spec.augment, "umi", torch.Generator().manual_seed(seed + 1)))
     bounds = ds.episode_bounds()
     fit_idx = rng.choice(len(ds), size=min(len(ds), 2048), replace=False)
-    fit_normalizer(model, [make_sample(ds, spec, int(i), bounds) for i in fit_idx])
+    fit_normalizer(model, [make_sample(ds, spec, int(i), bounds) for i in fit_idx], rotation_normalizer)
     model.to(dev).train()
     ema = copy.deepcopy(model).eval()
     params = [p for p in model.parameters() if p.requires_grad]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from policies.umi_diffusion.train import PREDICTION_TYPES, train_policy
+from policies.umi_diffusion.train import PREDICTION_TYPES, ROTATION_NORMALIZERS, train_policy
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -21,11 +21,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--prediction-type", choices=PREDICTION_TYPES, default="sample",
                         help="denoiser target: sample (the clean action chunk; learns at CPU budgets) or "
                              "epsilon (the noise, UMI's setting)")
+    parser.add_argument("--rotation-normalizer", choices=ROTATION_NORMALIZERS, default="range",
+                        help="rot6d dimensions range-normalised like positions, or left as they are (identity, UMI's "
+                             "setting)")
 
 
 def run(args: argparse.Namespace) -> int:
     result = train_policy(args.dataset, args.out, steps=args.steps, batch_size=args.batch_size, size=args.size,
-                          device=args.device, seed=args.seed, prediction_type=args.prediction_type)
+                          device=args.device, seed=args.seed, prediction_type=args.prediction_type,
+                          rotation_normalizer=args.rotation_normalizer)  # fmt: skip
     print(f"wrote {result.checkpoint} after {result.steps} steps in {result.seconds:.1f} s; "
           f"final loss {result.losses[-1]:.4f}")
     return 0

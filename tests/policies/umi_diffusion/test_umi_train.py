@@ -8,7 +8,7 @@ import torch
 import zarr
 
 from core import geometry as geo
-from core.errors import CheckpointError
+from core.errors import CheckpointError, ConfigError
 from core.values import CameraFrame, Observation
 from policies.umi_diffusion.action import decode_poses
 from policies.umi_diffusion.config import UmiDiffusionOptions
@@ -17,7 +17,7 @@ from policies.umi_diffusion.fixtures import fixture_spec
 from policies.umi_diffusion.model import UmiDiffusionModel
 from policies.umi_diffusion.observation import ObservationHistory, assemble_observation
 from policies.umi_diffusion.policy import UmiDiffusionPolicy
-from policies.umi_diffusion.train import ema_update, fit_normalizer, train_policy
+from policies.umi_diffusion.train import ROTATION_MIN_SPAN, ema_update, fit_normalizer, train_policy
 
 FPS = 59.94
 
@@ -92,8 +92,28 @@ def test_normalizer_fit_maps_positions_to_minus_one_one(dataset_path):
     pos = torch.from_numpy(np.concatenate([o["robot0_eef_pos"] for o, _ in samples]))
     n = model.normalizer.field("robot0_eef_pos").normalize(pos)
     assert n.min().item() == pytest.approx(-1.0, abs=1e-5) and n.max().item() == pytest.approx(1.0, abs=1e-5)
+    # rotations (default "range"): inside [-1, 1], no dimension stretched beyond 2 / min span
+    act = model.normalizer.field("action")
+    actions = torch.from_numpy(np.concatenate([a for _, a in samples]))
+    rot = act.normalize(actions)[:, 3:9]
+    assert rot.abs().max().item() <= 1.0 + 1e-5
+    assert act.scale[3:9].max().item() <= 2.0 / ROTATION_MIN_SPAN + 1e-3
+    obs_rot = torch.from_numpy(np.concatenate([o["robot0_eef_rot_axis_angle"] for o, _ in samples]))
+    assert model.normalizer.field("robot0_eef_rot_axis_angle").normalize(obs_rot).abs().max().item() <= 1.0 + 1e-5
+
+
+def test_normalizer_fit_can_leave_rotations_as_umi_does(dataset_path):
+    ds = open_dataset(dataset_path)
+    spec = fixture_spec()
+    samples = [make_sample(ds, spec, i, ds.episode_bounds()) for i in range(len(ds))]
+    model = UmiDiffusionModel(spec)
+    fit_normalizer(model, samples, rotation_normalizer="identity")
     act = model.normalizer.field("action")
     torch.testing.assert_close(act.scale[3:9], torch.ones(6))  # rot6d: identity
+    torch.testing.assert_close(act.offset[3:9], torch.zeros(6))
+    torch.testing.assert_close(model.normalizer.field("robot0_eef_rot_axis_angle").scale, torch.ones(6))
+    with pytest.raises(ConfigError, match="rotation_normalizer"):
+        fit_normalizer(model, samples, rotation_normalizer="zscore")
 
 
 def test_ema_follows_umis_decay_schedule():
