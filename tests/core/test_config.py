@@ -51,6 +51,26 @@ def test_shipped_configs_all_resolve():
         resolve(load_config(path), registry, source=str(path))
 
 
+@pytest.mark.parametrize("task", ["cup", "push", "toss"])
+def test_zero_shot_configs_change_only_the_body(task):
+    """``configs/<task>_<body>.toml`` equals ``<task>_umi_gripper.toml`` but for the embodiment
+    and controller sections (and where its logs go)."""
+    import tomllib
+    from pathlib import Path
+
+    def sections(path: Path) -> dict:
+        d = tomllib.loads(path.read_text())
+        d.get("run", {}).pop("output_dir", None)
+        return {k: v for k, v in d.items() if k not in ("embodiment", "controller")}
+
+    reference = Path(f"configs/{task}_umi_gripper.toml")
+    bodies = [e.name for e in default_registry().entries("embodiments") if e.name != "umi_gripper"]
+    others = [p for p in (Path(f"configs/{task}_{b}.toml") for b in bodies) if p.exists()]
+    assert others, f"no zero-shot configs for {task}"
+    for path in others:
+        assert sections(path) == sections(reference), path
+
+
 def test_missing_file_names_it(tmp_path):
     with pytest.raises(ConfigError, match="does not exist"):
         load_config(tmp_path / "nope.toml")
