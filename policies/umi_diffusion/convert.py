@@ -36,7 +36,7 @@ def _summary(spec: PolicySpec, state_dict: dict[str, torch.Tensor]) -> dict:
             for k in spec.obs
         },  # fmt: skip
         "action": {"dim": spec.action_dim, "horizon": spec.action_horizon, "dt_s": spec.action_dt},
-        "encoder": {"type": spec.model_name, **spec.vit.to_dict()},
+        "encoder": {"type": spec.model_name, **spec.encoder.to_dict()},
         "parameters": n_params,
         "normalizer": sorted(spec.normalizer_dims),
     }

@@ -19,7 +19,7 @@ from __future__ import annotations
 import argparse
 import os
 import pickle
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +27,8 @@ import torch
 from omegaconf import OmegaConf
 
 from policies.umi_diffusion.checkpoint_writer import write_umi_checkpoint
+from policies.umi_diffusion.cnn import CNN_MODEL_NAME, CnnConfig
+from policies.umi_diffusion.encoder import EncoderConfig
 from policies.umi_diffusion.interpolation import resolve_config
 from policies.umi_diffusion.model import UmiDiffusionModel
 from policies.umi_diffusion.spec import PolicySpec
@@ -35,28 +37,27 @@ from policies.umi_diffusion.vit import VIT_B16_CLIP_224, ViTConfig
 
 TINY_VIT_NAME = "vit_tiny_patch32_clip_224"
 TINY_VIT = ViTConfig(img_size=224, patch_size=32, embed_dim=24, depth=2, num_heads=3, mlp_dim=96)
-#: a CPU-trainable encoder: 16 px patches (a 6 x 6 grid on 96 px images, 14 x 14 on 224), width 48, 2 blocks
-#: of 6 heads; the size word of its name gives the heads
-SMALL_VIT_NAME = "vit_small_patch16_clip_224"
-SMALL_VIT = ViTConfig(img_size=224, patch_size=16, embed_dim=48, depth=2, num_heads=6, mlp_dim=192)
 UMI_VIT_NAME = "vit_base_patch16_clip_224.openai"
 
 
 @dataclass(frozen=True)
 class PolicySize:
-    """A network size: the image encoder (timm name and architecture) and the U-Net."""
+    """A network size: the image encoder (``obs_encoder.model_name`` and architecture; its
+    ``img_size`` is replaced by the data's) and the U-Net."""
 
-    vit_name: str
-    vit: ViTConfig
+    encoder_name: str
+    encoder: EncoderConfig
     down_dims: tuple[int, ...]
     step_embed_dim: int
 
 
-#: size name -> network. ``tiny``: for tests (too narrow to learn a task); ``small``: trains on
-#: a CPU; ``umi``: ViT-B/16 CLIP and the 256/512/1024 U-Net with a 128-wide step embedding
+#: size name -> network. ``tiny``: a ViT for tests (too narrow to learn a task); ``small``: the
+#: CNN encoder (:mod:`.cnn`: a ViT trained from scratch does not learn where objects are) and a
+#: 16/32/64 U-Net, trains on a CPU; ``umi``: ViT-B/16 CLIP and the 256/512/1024 U-Net with a
+#: 128-wide step embedding
 SIZES = {
     "tiny": PolicySize(TINY_VIT_NAME, TINY_VIT, (8, 16, 32), 8),
-    "small": PolicySize(SMALL_VIT_NAME, SMALL_VIT, (16, 32, 64), 32),
+    "small": PolicySize(CNN_MODEL_NAME, CnnConfig(img_size=224), (16, 32, 64), 32),
     "umi": PolicySize(UMI_VIT_NAME, VIT_B16_CLIP_224, (256, 512, 1024), 128),
 }
 
@@ -73,7 +74,7 @@ def fixture_cfg(size: str = "tiny", **cfg_kwargs: Any):
     """The UMI config of a fixture: ``"tiny"`` (tests), ``"small"`` (CPU training) or ``"umi"``
     (ViT-B/16, UMI's U-Net)."""
     net = SIZES[size]
-    kwargs = {"model_name": net.vit_name, "down_dims": net.down_dims, "diffusion_step_embed_dim": net.step_embed_dim}
+    kwargs = {"model_name": net.encoder_name, "down_dims": net.down_dims, "diffusion_step_embed_dim": net.step_embed_dim}
     kwargs |= cfg_kwargs
     return make_umi_cfg(**kwargs)
 
@@ -82,7 +83,8 @@ def fixture_spec(size: str = "tiny", **cfg_kwargs: Any) -> PolicySpec:
     """The :class:`PolicySpec` of a fixture config (see :func:`fixture_cfg`)."""
     cfg = fixture_cfg(size, **cfg_kwargs)
     resolved = resolve_config(OmegaConf.to_container(cfg, resolve=False))
-    return PolicySpec.from_config(resolved, SIZES[size].vit)
+    image = int(cfg_kwargs.get("image_size", 224))
+    return PolicySpec.from_config(resolved, replace(SIZES[size].encoder, img_size=image))
 
 
 def _fit_normalizer(model: UmiDiffusionModel) -> None:

@@ -2,13 +2,13 @@
 
 Module layout and state-dict prefixes as ``DiffusionUnetTimmPolicy``::
 
-    obs_encoder.key_model_map.<rgb key>.*   one ViT per image stream (vit.py)
+    obs_encoder.key_model_map.<rgb key>.*   one image encoder per stream (encoder.py: ViT or CNN)
     model.*                                 the noise-predicting U-Net (unet.py)
     normalizer.params_dict.<field>.*        per-field affine normalisation (normalizer.py)
 
 Inference (``predict_action``), as UMI: normalise every observation field; encode -- per image
-stream the (B*T) images go through the encoder transform (augment.py) and the ViT, keeping the
-CLS token, reshaped to ``(B, T*D)``; then each low-dim stream **sorted by name** flattened to
+stream the (B*T) images go through the encoder transform (augment.py) and the image encoder
+(the ViT's CLS token, or the CNN's keypoints), reshaped to ``(B, T*D)``; then each low-dim stream **sorted by name** flattened to
 ``(B, T*d)`` (time-major); concatenate -> global condition; start from Gaussian noise
 ``(B, horizon, action_dim)`` and run the DDIM steps; unnormalise with the ``action`` field.
 """
@@ -24,10 +24,10 @@ from torch import nn
 from core.errors import ConfigError
 from policies.umi_diffusion.augment import ImageTransform
 from policies.umi_diffusion.ddim import DDIMSampler
+from policies.umi_diffusion.encoder import build_encoder
 from policies.umi_diffusion.normalizer import LinearNormalizer
 from policies.umi_diffusion.spec import PolicySpec
 from policies.umi_diffusion.unet import ConditionalUnet1D
-from policies.umi_diffusion.vit import VisionTransformer
 
 #: std of the extra noise added to the training noise (UMI's ``input_pertub``, DDPM-IP)
 INPUT_PERTURBATION = 0.1
@@ -39,7 +39,7 @@ class ObsEncoder(nn.Module):
     def __init__(self, spec: PolicySpec, transform: ImageTransform | None = None) -> None:
         super().__init__()
         self.spec = spec
-        self.key_model_map = nn.ModuleDict({k.name: VisionTransformer(spec.vit) for k in spec.rgb_keys})
+        self.key_model_map = nn.ModuleDict({k.name: build_encoder(spec.encoder) for k in spec.rgb_keys})
         self.transform = transform
 
     def forward(self, nobs: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -50,8 +50,7 @@ class ObsEncoder(nn.Module):
             flat = img.reshape(-1, *img.shape[2:])
             if self.transform is not None:
                 flat = self.transform(flat)
-            cls = self.key_model_map[key.name](flat)[:, 0]
-            features.append(cls.reshape(b, -1))
+            features.append(self.key_model_map[key.name].pooled(flat).reshape(b, -1))
         for key in self.spec.low_dim_keys:
             features.append(nobs[key.name].reshape(b, -1))
         return torch.cat(features, dim=-1)

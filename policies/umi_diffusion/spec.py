@@ -2,7 +2,7 @@
 
 :class:`PolicySpec` is derived once from ``cfg`` (``policy.shape_meta``,
 ``policy.obs_encoder``, ``policy.noise_scheduler``, the U-Net settings, ``task.pose_repr``)
-and the state dict (ViT widths and depth, normaliser fields), checked for consistency, and
+and the state dict (image encoder widths and depth, normaliser fields), checked for consistency, and
 serialised as the JSON half of a converted checkpoint (:mod:`.convert`).
 
 Timing (facts §2): UMI samples its observations and actions every ``down_sample_steps``
@@ -20,10 +20,10 @@ from core.errors import CheckpointError
 from policies.umi_diffusion.augment import AugmentConfig
 from policies.umi_diffusion.checkpoint import RawCheckpoint
 from policies.umi_diffusion.ddim import SchedulerConfig
+from policies.umi_diffusion.encoder import EncoderConfig, encoder_config, encoder_from_dict, encoder_to_dict
 from policies.umi_diffusion.interpolation import cfg_get
 from policies.umi_diffusion.normalizer import LinearNormalizer
 from policies.umi_diffusion.unet import UnetConfig
-from policies.umi_diffusion.vit import ViTConfig, vit_config
 
 #: frame rate of the GoPro that recorded UMI data [frames/s]
 UMI_FRAME_RATE_HZ = 59.94
@@ -68,7 +68,7 @@ class PolicySpec:
     action_horizon: int
     action_down_sample_steps: int
     model_name: str
-    vit: ViTConfig
+    encoder: EncoderConfig
     unet: UnetConfig
     scheduler: SchedulerConfig
     num_inference_steps: int
@@ -123,7 +123,7 @@ class PolicySpec:
             "action_horizon": self.action_horizon,
             "action_down_sample_steps": self.action_down_sample_steps,
             "model_name": self.model_name,
-            "vit": self.vit.to_dict(),
+            "encoder": encoder_to_dict(self.encoder),
             "unet": self.unet.to_dict(),
             "scheduler": self.scheduler.to_dict(),
             "num_inference_steps": self.num_inference_steps,
@@ -150,7 +150,7 @@ class PolicySpec:
                 action_horizon=int(d["action_horizon"]),
                 action_down_sample_steps=int(d["action_down_sample_steps"]),
                 model_name=d["model_name"],
-                vit=ViTConfig(**d["vit"]),
+                encoder=encoder_from_dict(d["encoder"] if "encoder" in d else d["vit"]),
                 unet=UnetConfig(**(d["unet"] | {"down_dims": tuple(d["unet"]["down_dims"])})),
                 scheduler=SchedulerConfig(**d["scheduler"]),
                 num_inference_steps=int(d["num_inference_steps"]),
@@ -175,11 +175,12 @@ class PolicySpec:
         rgb = sorted(k for k, a in ckpt.get("policy.shape_meta.obs").items() if a.get("type", "low_dim") == "rgb")
         if not rgb:
             raise CheckpointError(f"{ckpt.path}: the policy has no image observation")
-        vits = {vit_config(model_name, sd, f"{ENCODER_PREFIX}{k}.") for k in rgb}
-        if len(vits) != 1:
-            raise CheckpointError(f"{ckpt.path}: the image streams {rgb} have different ViT architectures")
+        obs_meta = ckpt.get("policy.shape_meta.obs")
+        encoders = {encoder_config(model_name, sd, f"{ENCODER_PREFIX}{k}.", int(obs_meta[k]["shape"][-1])) for k in rgb}
+        if len(encoders) != 1:
+            raise CheckpointError(f"{ckpt.path}: the image streams {rgb} have different encoder architectures")
         dims, stats = LinearNormalizer.layout_from_state_dict(sd)
-        spec = cls.from_config(ckpt.cfg, vits.pop(), dims, stats, weights, str(ckpt.path))
+        spec = cls.from_config(ckpt.cfg, encoders.pop(), dims, stats, weights, str(ckpt.path))
         spec.check_state_dict_layout(sd, str(ckpt.path))
         return spec
 
@@ -187,13 +188,13 @@ class PolicySpec:
     def from_config(
         cls,
         cfg: dict,
-        vit: ViTConfig,
+        encoder_cfg: EncoderConfig,
         normalizer_dims: dict[str, int] | None = None,
         normalizer_stats: dict[str, tuple[str, ...]] | None = None,
         weights: str = "model",
         source: str = "config",
     ) -> PolicySpec:
-        """The spec a *resolved* UMI config describes, with the given ViT architecture.
+        """The spec a *resolved* UMI config describes, with the given image encoder architecture.
 
         ``normalizer_dims`` defaults to UMI's layout: ``(1,)`` for images, the last dimension
         for low-dim fields and the action.
@@ -221,10 +222,10 @@ class PolicySpec:
         if bool(encoder.get("share_rgb_model", False)):
             raise CheckpointError(f"{source}: share_rgb_model=True is not supported")
         for k in obs:
-            if k.kind == "rgb" and (k.shape[1], k.shape[2]) != (vit.img_size, vit.img_size):
+            size = encoder_cfg.img_size
+            if k.kind == "rgb" and (k.shape[1], k.shape[2]) != (size, size):
                 raise CheckpointError(
-                    f"{source}: shape_meta says {k.name} is {k.shape}, but the ViT takes "
-                    f"{vit.img_size}x{vit.img_size} images"
+                    f"{source}: shape_meta says {k.name} is {k.shape}, but the image encoder takes {size}x{size} images"
                 )
         if normalizer_dims is None:
             normalizer_dims = {k.name: (1 if k.kind == "rgb" else k.shape[-1]) for k in obs}
@@ -235,7 +236,7 @@ class PolicySpec:
             action_horizon=int(action["horizon"]),
             action_down_sample_steps=int(action.get("down_sample_steps", get("task.obs_down_sample_steps"))),
             model_name=str(encoder["model_name"]),
-            vit=vit,
+            encoder=encoder_cfg,
             unet=UnetConfig(
                 input_dim=int(action["shape"][0]),
                 global_cond_dim=0,
@@ -257,7 +258,7 @@ class PolicySpec:
 
     def with_global_cond(self) -> PolicySpec:
         """The spec with ``unet.global_cond_dim`` computed from the observations."""
-        g = sum(k.horizon * self.vit.embed_dim for k in self.rgb_keys)
+        g = sum(k.horizon * self.encoder.feature_dim for k in self.rgb_keys)
         g += sum(k.horizon * math.prod(k.shape) for k in self.low_dim_keys)
         return replace(self, unet=replace(self.unet, global_cond_dim=int(g)))
 

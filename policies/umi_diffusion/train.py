@@ -3,9 +3,9 @@
 ``train_policy(dataset, out)`` reproduces UMI's recipe at a configurable size:
 
 * architecture: ViT encoder (CLS token) + ConditionalUnet1D at one of
-  :data:`~.fixtures.SIZES`: ``"tiny"`` (tests), ``"small"`` (CPU: width-48 ViT with 16 px
-  patches, U-Net 16/32/64) or ``"umi"`` (ViT-B/16 CLIP, 256/512/1024), randomly initialised
-  (no pretrained CLIP weights here);
+  :data:`~.fixtures.SIZES`: ``"tiny"`` (tests), ``"small"`` (CPU: the spatial-softmax CNN of
+  :mod:`.cnn`, U-Net 16/32/64) or ``"umi"`` (ViT-B/16 CLIP, 256/512/1024), randomly
+  initialised (no pretrained CLIP weights here);
 * normaliser fitted like UMI's dataset: positions and gripper widths range-normalised to
   [-1, 1], images identity; rotations (rot6d, in the actions and the observations) identity as
   in UMI (``rotation_normalizer="identity"``) or, by default, range-normalised too
@@ -51,6 +51,7 @@ from policies.umi_diffusion.fixtures import SIZES, fixture_cfg
 from policies.umi_diffusion.interpolation import resolve_config
 from policies.umi_diffusion.model import UmiDiffusionModel
 from policies.umi_diffusion.spec import PolicySpec
+from policies.umi_diffusion.vit import ViTConfig
 
 #: UMI's EMA schedule (``cfg.ema``): decay = 1 - (1 + step / inv_gamma)^-power, clipped
 EMA_POWER, EMA_INV_GAMMA, EMA_MAX_DECAY = 0.75, 1.0, 0.9999
@@ -163,14 +164,14 @@ def train_policy(
     t0 = time.perf_counter()
     ds = open_dataset(dataset)
     image = int(ds.images.shape[1])
-    vit = replace(SIZES[size].vit, img_size=image)
-    if image % vit.patch_size:
-        raise ConfigError(f"dataset images are {image} px, not a multiple of the ViT patch ({vit.patch_size} px)")
+    encoder = replace(SIZES[size].encoder, img_size=image)
+    if isinstance(encoder, ViTConfig) and image % encoder.patch_size:
+        raise ConfigError(f"dataset images are {image} px, not a multiple of the ViT patch ({encoder.patch_size} px)")
     if prediction_type not in PREDICTION_TYPES:
         raise ConfigError(f"prediction_type must be one of {', '.join(PREDICTION_TYPES)}, got {prediction_type!r}")
     cfg = fixture_cfg(size, image_size=image, dataset_path=str(dataset), prediction_type=prediction_type)
     cfg.training.device, cfg.training.seed, cfg.training.max_train_steps = device, seed, steps
-    spec = PolicySpec.from_config(resolve_config(OmegaConf.to_container(cfg, resolve=False)), vit, source=str(dataset))
+    spec = PolicySpec.from_config(resolve_config(OmegaConf.to_container(cfg, resolve=False)), encoder, source=str(dataset))
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     gen = torch.Generator().manual_seed(seed)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from policies.umi_diffusion.train import PREDICTION_TYPES, ROTATION_NORMALIZERS, train_policy
+from policies.umi_diffusion.train import LR, PREDICTION_TYPES, ROTATION_NORMALIZERS, train_policy
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -13,8 +13,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("out", type=Path, help="output checkpoint (.ckpt, UMI format)")
     parser.add_argument("--steps", type=int, default=1000, help="optimiser steps")
     parser.add_argument("--batch-size", type=int, default=16)
+    parser.add_argument("--lr", type=float, default=LR, help=f"peak learning rate (UMI: {LR:g})")
     parser.add_argument("--size", choices=("tiny", "small", "umi"), default="small",
-                        help="tiny: test-sized; small: a width-48 ViT (16 px patches) + a 16/32/64 U-Net that trains on a CPU; "
+                        help="tiny: test-sized; small: a spatial-softmax CNN + a 16/32/64 U-Net that trains on a CPU; "
                              "umi: ViT-B/16 and UMI's U-Net")
     parser.add_argument("--device", default="cpu", help="cpu or cuda")
     parser.add_argument("--seed", type=int, default=0)
@@ -29,7 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     result = train_policy(args.dataset, args.out, steps=args.steps, batch_size=args.batch_size, size=args.size,
                           device=args.device, seed=args.seed, prediction_type=args.prediction_type,
-                          rotation_normalizer=args.rotation_normalizer)  # fmt: skip
+                          rotation_normalizer=args.rotation_normalizer, lr=args.lr)  # fmt: skip
     print(f"wrote {result.checkpoint} after {result.steps} steps in {result.seconds:.1f} s; "
           f"final loss {result.losses[-1]:.4f}")
     return 0

@@ -65,6 +65,11 @@ class ViTConfig:
     def num_patches(self) -> int:
         return (self.img_size // self.patch_size) ** 2
 
+    @property
+    def feature_dim(self) -> int:
+        """Width of the pooled feature (the CLS token)."""
+        return self.embed_dim
+
     def to_dict(self) -> dict:
         return asdict(self)
 
@@ -86,7 +91,8 @@ def vit_config(model_name: str, state_dict: dict[str, torch.Tensor], prefix: str
         raise CheckpointError(
             f"image encoder {model_name!r} is not supported: only timm CLIP ViTs named "
             f"'vit_<{'|'.join(HEADS_BY_SIZE)}>_patch<P>_clip[_quickgelu]_<S>[.tag]' are "
-            "(e.g. vit_base_patch16_clip_224.openai, vit_large_patch14_clip_224.openai)"
+            "(e.g. vit_base_patch16_clip_224.openai, vit_large_patch14_clip_224.openai), and this project's "
+            "'cnn_spatial_softmax'"
         )
     need = ["patch_embed.proj.weight", "cls_token", "pos_embed", "norm.weight"]
     missing = [prefix + k for k in need if prefix + k not in state_dict]
@@ -204,3 +210,8 @@ class VisionTransformer(nn.Module):
         x = torch.cat([cls, tokens], dim=1) + self.pos_embed
         x = self.blocks(self.norm_pre(x))
         return self.head(self.norm(x))
+
+    def pooled(self, x: torch.Tensor) -> torch.Tensor:
+        """The image feature ``(B, D)`` the policy conditions on: the CLS token (UMI ignores
+        ``feature_aggregation`` for ViTs)."""
+        return self(x)[:, 0]

@@ -148,7 +148,7 @@ def test_global_condition_is_cls_per_frame_then_sorted_low_dim_time_major():
         cond = model.encode(obs)
         vit = model.obs_encoder.key_model_map["camera0_rgb"]
         cls = [vit(obs["camera0_rgb"][:, i])[:, 0] for i in range(2)]
-    d = spec.vit.embed_dim
+    d = spec.encoder.feature_dim
     torch.testing.assert_close(cond[:, :d], cls[0])
     torch.testing.assert_close(cond[:, d : 2 * d], cls[1])
     names = sorted(k.name for k in spec.low_dim_keys)

@@ -119,7 +119,7 @@ def test_wrong_observation_shape_is_named(tiny_ckpt):
 
 def test_config_and_weights_that_disagree_are_refused(tmp_path, tiny_ckpt):
     resolved = resolve_config(OmegaConf.to_container(fixture_cfg(image_size=112), resolve=False))
-    with pytest.raises(CheckpointError, match=r"camera0_rgb is \(3, 112, 112\), but the ViT takes 224x224"):
+    with pytest.raises(CheckpointError, match=r"camera0_rgb is \(3, 112, 112\), but the image encoder takes 224x224"):
         PolicySpec.from_config(resolved, TINY_VIT)
     # a config with 3 steps of history around weights trained with 2
     weights = read_checkpoint(tiny_ckpt).state_dicts
