@@ -54,7 +54,8 @@ def write_umi_checkpoint(
 
     ``cfg`` is an OmegaConf ``DictConfig`` (saved unresolved); state dict tensors are moved to
     the CPU and made contiguous; ``pickles`` values must already be bytes (UMI's are dill
-    dumps of the workspace's scalar attributes).
+    dumps of the workspace's scalar attributes). The file is written beside ``path`` and then
+    renamed onto it, so an interrupted save never leaves a truncated checkpoint.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -66,6 +67,8 @@ def write_umi_checkpoint(
         "pickles": dict(pickles or {}),
     }
     payload.update(extra or {})
-    with open(path, "wb") as fh:
+    partial = path.with_name(path.name + ".partial")
+    with open(partial, "wb") as fh:
         torch.save(payload, fh, pickle_module=DILL_COMPATIBLE, pickle_protocol=2)
+    os.replace(partial, path)
     return path

@@ -142,6 +142,11 @@ def _batch(ds: UmiDataset, spec: PolicySpec, idx: np.ndarray, bounds: np.ndarray
     return obs, act
 
 
+def _save(out, cfg, model: UmiDiffusionModel, ema: UmiDiffusionModel, step: int) -> None:
+    pickles = {"global_step": pickle.dumps(step, protocol=2), "epoch": pickle.dumps(0, protocol=2)}
+    write_umi_checkpoint(out, cfg, {"model": model.state_dict(), "ema_model": ema.state_dict()}, pickles)
+
+
 def train_policy(
     dataset: str | os.PathLike,
     out: str | os.PathLike,
@@ -155,10 +160,14 @@ def train_policy(
     seed: int = 0,
     prediction_type: str = "sample",
     rotation_normalizer: str = "range",
+    save_every: int | None = None,
     log_every: int = 50,
     log: Callable[[str], None] | None = print,
 ) -> TrainResult:
-    """Train on ``dataset`` (UMI zarr layout, see :mod:`.dataset`) and write the UMI checkpoint ``out``."""
+    """Train on ``dataset`` (UMI zarr layout, see :mod:`.dataset`) and write the UMI checkpoint ``out``
+    (also every ``save_every`` steps, so a long run can be evaluated or stopped early)."""
+    if save_every is not None and save_every < 1:
+        raise ConfigError(f"save_every must be a positive number of steps, got {save_every}")
     if size not in SIZES:
         raise ConfigError(f"size must be one of {', '.join(SIZES)}, got {size!r}")
     t0 = time.perf_counter()
@@ -204,9 +213,12 @@ def train_policy(
         result.losses.append(float(loss.detach()))
         if log is not None and (step % log_every == 0 or step == steps - 1):
             log(f"step {step:6d}  loss {result.losses[-1]:.4f}  lr {sched.get_last_lr()[0]:.2e}")
+        if save_every is not None and (step + 1) % save_every == 0 and step + 1 < steps:
+            _save(out, cfg, model, ema, step + 1)
+            if log is not None:
+                log(f"saved {out} at step {step + 1}")
     result.steps = steps
-    pickles = {"global_step": pickle.dumps(steps, protocol=2), "epoch": pickle.dumps(0, protocol=2)}
-    write_umi_checkpoint(out, cfg, {"model": model.state_dict(), "ema_model": ema.state_dict()}, pickles)
+    _save(out, cfg, model, ema, steps)
     result.seconds = time.perf_counter() - t0
     return result
 

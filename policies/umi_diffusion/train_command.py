@@ -13,6 +13,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("out", type=Path, help="output checkpoint (.ckpt, UMI format)")
     parser.add_argument("--steps", type=int, default=1000, help="optimiser steps")
     parser.add_argument("--batch-size", type=int, default=16)
+    parser.add_argument("--save-every", type=int, help="also write the checkpoint every N steps")
     parser.add_argument("--lr", type=float, default=LR, help=f"peak learning rate (UMI: {LR:g})")
     parser.add_argument("--size", choices=("tiny", "small", "umi"), default="small",
                         help="tiny: test-sized; small: a spatial-softmax CNN + a 16/32/64 U-Net that trains on a CPU; "
@@ -30,7 +31,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     result = train_policy(args.dataset, args.out, steps=args.steps, batch_size=args.batch_size, size=args.size,
                           device=args.device, seed=args.seed, prediction_type=args.prediction_type,
-                          rotation_normalizer=args.rotation_normalizer, lr=args.lr)  # fmt: skip
+                          rotation_normalizer=args.rotation_normalizer, lr=args.lr,
+                          save_every=args.save_every)  # fmt: skip
     print(f"wrote {result.checkpoint} after {result.steps} steps in {result.seconds:.1f} s; "
           f"final loss {result.losses[-1]:.4f}")
     return 0

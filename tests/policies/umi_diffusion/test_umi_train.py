@@ -137,3 +137,14 @@ def test_train_writes_a_umi_checkpoint_the_policy_runs(dataset_path, tmp_path):
                       {"wrist_camera": CameraFrame(0.0, "wrist_camera", ds.images[0])})  # fmt: skip
     traj = policy.predict(obs)
     assert len(traj) == 16 and np.all(np.isfinite(traj.positions))
+
+
+def test_train_saves_along_the_way_and_atomically(dataset_path, tmp_path):
+    out = tmp_path / "periodic.ckpt"
+    lines: list[str] = []
+    train_policy(dataset_path, out, steps=5, batch_size=2, save_every=2, log=lines.append, log_every=100)
+    assert [line for line in lines if line.startswith("saved")] == [f"saved {out} at step 2", f"saved {out} at step 4"]
+    assert out.exists() and not list(tmp_path.glob("*.partial"))
+    UmiDiffusionPolicy(UmiDiffusionOptions(checkpoint=out, augmentation="deterministic"))
+    with pytest.raises(ConfigError, match="save_every"):
+        train_policy(dataset_path, tmp_path / "x.ckpt", steps=2, save_every=0, log=None)
