@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from core.errors import CheckpointError
 from policies.umi_diffusion.cnn import CNN_MODEL_NAME, CnnConfig, ConvEncoder, cnn_config, spatial_softmax
+from policies.umi_diffusion.convert import convert
 from policies.umi_diffusion.encoder import encoder_from_dict, encoder_to_dict
 from policies.umi_diffusion.fixtures import fixture_spec, write_fixture_checkpoint
 from policies.umi_diffusion.loader import load_model
@@ -79,3 +80,17 @@ def test_small_checkpoint_uses_the_cnn_and_runs(tmp_path):
     actions = model.predict_action(obs, torch.Generator().manual_seed(0))
     assert actions.shape == (1, spec.action_horizon, spec.action_dim)
     assert np.isfinite(actions.numpy()).all()
+
+
+def test_cnn_checkpoint_converts_to_identical_outputs(tmp_path):
+    path = write_fixture_checkpoint(tmp_path / "small.ckpt", "small", image_size=64)
+    out = convert(path, tmp_path / "conv")
+    a, spec = load_model(path, torch.device("cpu"), "auto")
+    b, spec_b = load_model(out, torch.device("cpu"), "auto")
+    assert spec_b.encoder == spec.encoder == CnnConfig(img_size=64)
+    obs = {k.name: torch.rand(1, k.horizon, *k.shape, generator=torch.Generator().manual_seed(1))
+           for k in (*spec.rgb_keys, *spec.low_dim_keys)}  # fmt: skip
+    torch.testing.assert_close(
+        a.predict_action(obs, torch.Generator().manual_seed(0)), b.predict_action(obs, torch.Generator().manual_seed(0)),
+        rtol=0, atol=0,
+    )
