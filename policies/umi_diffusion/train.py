@@ -2,7 +2,7 @@
 
 ``train_policy(dataset, out)`` reproduces UMI's recipe at a configurable size:
 
-* architecture: ViT encoder (CLS token) + ConditionalUnet1D at one of
+* architecture: image encoder + ConditionalUnet1D at one of
   :data:`~.fixtures.SIZES`: ``"tiny"`` (tests), ``"small"`` (CPU: the spatial-softmax CNN of
   :mod:`.cnn`, U-Net 16/32/64) or ``"umi"`` (ViT-B/16 CLIP, 256/512/1024), randomly
   initialised (no pretrained CLIP weights here);
