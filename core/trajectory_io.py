@@ -9,12 +9,12 @@ empty, not a zip, a bare ``.npy``, pickled object arrays, missing arrays) raises
 
 from __future__ import annotations
 
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from core.errors import TrajectoryError
+from core.npz import read_npz
 from core.trajectory import Trajectory
 
 FIELDS = ("times", "positions", "quats", "gripper")
@@ -32,29 +32,19 @@ def save_trajectory(path: str | Path, trajectory: Trajectory) -> None:
 def load_trajectory(path: str | Path) -> Trajectory:
     """Read a trajectory written by :func:`save_trajectory` (never unpickles anything)."""
     path = Path(path)
-    if not path.is_file():
-        raise TrajectoryError(f"trajectory file {path} does not exist")
-    try:
-        loaded = np.load(path, allow_pickle=False)
-        if not isinstance(loaded, np.lib.npyio.NpzFile):
-            raise TrajectoryError(f"{path}: is a single .npy array, not a .npz archive with {', '.join(FIELDS)} (+ frame)")
-        with loaded as data:
-            missing = [k for k in FIELDS if k not in data]
-            if missing:
-                raise TrajectoryError(f"{path}: missing arrays {missing}; a trajectory file has {', '.join(FIELDS)} (+ frame)")
-            frame = "task"
-            if "frame" in data:
-                frame_arr = data["frame"]
-                if frame_arr.ndim != 0 or frame_arr.dtype.kind != "U":
-                    raise TrajectoryError(
-                        f"{path}: 'frame' must be a 0-d string array, got dtype {frame_arr.dtype} shape {frame_arr.shape}"
-                    )
-                frame = str(frame_arr)
-            arrays = {k: data[k] for k in FIELDS}
-    except TrajectoryError:
-        raise
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
-        raise TrajectoryError(f"{path}: not a readable .npz trajectory file ({exc})") from None
+    data = read_npz(path, TrajectoryError, "trajectory file")
+    missing = [k for k in FIELDS if k not in data]
+    if missing:
+        raise TrajectoryError(f"{path}: missing arrays {missing}; a trajectory file has {', '.join(FIELDS)} (+ frame)")
+    frame = "task"
+    if "frame" in data:
+        frame_arr = data["frame"]
+        if frame_arr.ndim != 0 or frame_arr.dtype.kind != "U":
+            raise TrajectoryError(
+                f"{path}: 'frame' must be a 0-d string array, got dtype {frame_arr.dtype} shape {frame_arr.shape}"
+            )
+        frame = str(frame_arr)
+    arrays = {k: data[k] for k in FIELDS}
     try:
         return Trajectory(**arrays, frame=frame)
     except TrajectoryError as exc:

@@ -16,7 +16,6 @@ File format (``np.savez``, loaded with ``allow_pickle=False``, so a file can nev
 from __future__ import annotations
 
 import json
-import zipfile
 from pathlib import Path
 from typing import Any, Literal
 
@@ -24,6 +23,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from core.errors import CheckpointError
+from core.npz import read_npz
 from embodiments.go2_arx5.rl_wbc.observation import ObservationLayout
 
 FORMAT = "mobilize.rl_wbc.policy"
@@ -108,13 +108,7 @@ def save_policy(path: str | Path, policy: NumpyPolicy) -> Path:
 def load_policy(path: str | Path) -> NumpyPolicy:
     """Read and validate an exported policy; every defect raises :class:`CheckpointError`."""
     path = Path(path)
-    if not path.is_file():
-        raise CheckpointError(f"policy file {path} does not exist; train one with `train-wbc` or use the shipped asset")
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile, AttributeError) as exc:
-        raise CheckpointError(f"{path}: not a readable .npz policy file ({exc})") from None
+    arrays = read_npz(path, CheckpointError, "policy file", "; train one with `train-wbc` or use the shipped asset")
     for key in ("spec_json", "obs_mean", "obs_std", "obs_eps", "layer0_weight", "layer0_bias"):
         if key not in arrays:
             raise CheckpointError(f"{path}: missing array {key!r}; not an rl_wbc policy export")

@@ -19,13 +19,13 @@ from) the robot's nominal start TCP pose ``T_start`` (default stance at the orig
 
 from __future__ import annotations
 
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from core import geometry as geo
 from core.errors import TrajectoryError
+from core.npz import read_npz
 from embodiments.go2_arx5.rl_wbc.training.config import PushingRecipe, RandomRecipe, TrajectoryConfig
 from embodiments.go2_arx5.rl_wbc.training.trajectory_bank import TRAJECTORY_DT, TRAJECTORY_RATE_HZ, TrajectoryBank
 
@@ -97,13 +97,7 @@ def load_recorded(path: str | Path) -> list[tuple[np.ndarray, np.ndarray]]:
     ``frequency_hz`` (0-d), which must be 200 (resample other rates before training).
     """
     path = Path(path)
-    if not path.is_file():
-        raise TrajectoryError(f"trajectory file {path} does not exist")
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile, AttributeError) as exc:
-        raise TrajectoryError(f"{path}: not a readable .npz (pickles are refused): {exc}") from None
+    arrays = read_npz(path, TrajectoryError, "trajectory file")
     missing = [k for k in ("ee_pos", "ee_axis_angle", "frequency_hz") if k not in arrays]
     if missing:
         raise TrajectoryError(f"{path}: missing arrays {missing}; needs ee_pos (T,3), ee_axis_angle (T,3), "
