@@ -36,3 +36,25 @@ class FloorTask(Task):
 
 def floor_scene(embodiment: Embodiment) -> tuple[mujoco.MjModel, mujoco.MjData]:
     return compile_scene(FloorTask(), embodiment)
+
+
+def task_scene(task: Task, embodiment: Embodiment, seed: int = 0):
+    """``(model, data, actuator)``: ``task``'s scene with ``embodiment`` at its default joint
+    positions, the gripper open and holding there, the task reset with ``seed``, kinematics
+    computed -- the starting point of a task's own tests."""
+    model, data = compile_scene(task, embodiment)
+    actuator = embodiment.make_actuator(model, data)
+    q0 = embodiment.default_joint_positions()
+    width = embodiment.gripper_range[1]
+    actuator.set_joint_positions(q0, width)
+    actuator.reset(q0, width)
+    task.reset(model, data, np.random.default_rng(seed))
+    mujoco.mj_forward(model, data)
+    return model, data, actuator
+
+
+def settle(model: mujoco.MjModel, data: mujoco.MjData, actuator, seconds: float) -> None:
+    """Step physics for ``seconds`` [s] with the actuator applying its current command."""
+    for _ in range(int(seconds / model.opt.timestep)):
+        actuator.apply()
+        mujoco.mj_step(model, data)

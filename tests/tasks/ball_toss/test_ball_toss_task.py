@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from core import geometry as geo
-from core.sim.scene import compile_scene
+from core.testing.scenes import settle, task_scene
 from core.umi import R_TCP_DOWN
 from core.values import JointCommand
 from embodiments.umi_gripper.embodiment import UmiGripper, pose_to_q
@@ -17,22 +17,8 @@ from tasks.ball_toss.task import BallTossTask
 
 @pytest.fixture
 def world():
-    emb = UmiGripper()
     task = BallTossTask()
-    model, data = compile_scene(task, emb)
-    actuator = emb.make_actuator(model, data)
-    q0 = emb.default_joint_positions()
-    actuator.set_joint_positions(q0, 0.085)
-    actuator.reset(q0, 0.085)
-    task.reset(model, data, np.random.default_rng(0))
-    mujoco.mj_forward(model, data)
-    return task, model, data, actuator
-
-
-def settle(model, data, actuator, seconds):
-    for _ in range(int(seconds / model.opt.timestep)):
-        actuator.apply()
-        mujoco.mj_step(model, data)
+    return (task, *task_scene(task, UmiGripper()))
 
 
 def test_ball_dropped_into_the_bin_succeeds(world):

@@ -10,6 +10,7 @@ from core import geometry as geo
 from core.capabilities import Capability
 from core.registry import BuildContext, default_registry
 from core.sim.scene import compile_scene
+from core.testing.scenes import settle, task_scene
 from core.umi import R_TCP_DOWN
 from core.values import JointCommand
 from embodiments.umi_gripper.embodiment import UmiGripper, pose_to_q
@@ -26,12 +27,7 @@ class Scene:
     def __init__(self) -> None:
         self.embodiment = UmiGripper()
         self.task = CupRearrangementTask(CupRearrangementOptions(), BuildContext(embodiment=self.embodiment))
-        self.model, self.data = compile_scene(self.task, self.embodiment)
-        self.actuator = self.embodiment.make_actuator(self.model, self.data)
-        q0 = self.embodiment.default_joint_positions()
-        self.actuator.set_joint_positions(q0, 0.085)
-        self.actuator.reset(q0, 0.085)
-        self.task.reset(self.model, self.data, np.random.default_rng(0))
+        self.model, self.data, self.actuator = task_scene(self.task, self.embodiment)
         self.task.set_saucer(self.model, self.data, geo.make_transform(np.eye(3), np.array([*SAUCER_XY, 1e-4])))
 
     def put_cup(self, x: float, y: float, handle_deg: float, z: float | None = None, tilt_deg: float = 0.0) -> None:
@@ -47,9 +43,7 @@ class Scene:
         self.actuator.set_command(JointCommand(self.data.time, q, np.zeros(7), np.zeros(7), width))
 
     def settle(self, seconds: float = 0.4) -> None:
-        for _ in range(int(seconds / self.model.opt.timestep)):
-            self.actuator.apply()
-            mujoco.mj_step(self.model, self.data)
+        settle(self.model, self.data, self.actuator, seconds)
 
     def unmet(self) -> list[str]:
         return self.task.unmet_conditions(self.model, self.data)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from core import geometry as geo
-from core.sim.scene import compile_scene
+from core.testing.scenes import settle, task_scene
 from embodiments.umi_gripper.embodiment import UmiGripper
 from tasks.kettlebell_push import scene as sc
 from tasks.kettlebell_push.config import KettlebellPushOptions
@@ -15,22 +15,8 @@ from tasks.kettlebell_push.task import KettlebellPushTask
 
 
 def make(**options):
-    emb = UmiGripper()
     task = KettlebellPushTask(KettlebellPushOptions(**options))
-    model, data = compile_scene(task, emb)
-    actuator = emb.make_actuator(model, data)
-    q0 = emb.default_joint_positions()
-    actuator.set_joint_positions(q0, 0.085)
-    actuator.reset(q0, 0.085)
-    task.reset(model, data, np.random.default_rng(0))
-    mujoco.mj_forward(model, data)
-    return task, model, data, actuator
-
-
-def settle(model, data, actuator, seconds=0.3):
-    for _ in range(int(seconds / model.opt.timestep)):
-        actuator.apply()
-        mujoco.mj_step(model, data)
+    return (task, *task_scene(task, UmiGripper()))
 
 
 def put(task, model, data, xy, tilt_deg=0.0, yaw=0.3):
@@ -54,7 +40,7 @@ def test_success_predicate(offset, tilt_deg, unmet):
     goal = task.goal_position(model)
     put(task, model, data, goal[:2] + np.array(offset), tilt_deg)
     if tilt_deg == 0.0:
-        settle(model, data, actuator)
+        settle(model, data, actuator, 0.3)
     assert task.unmet_conditions(model, data) == unmet
     assert task.success(model, data) is (not unmet)
 
