@@ -39,7 +39,7 @@ from core import geometry as geo
 from core.errors import CheckpointError
 from policies.umi_diffusion.action import encode_actions
 from policies.umi_diffusion.observation import low_dim_obs, prepare_image
-from policies.umi_diffusion.spec import PolicySpec
+from policies.umi_diffusion.spec import ObsKey, PolicySpec
 
 DATA_KEYS = (
     "camera0_rgb",
@@ -149,13 +149,22 @@ def open_dataset(path: str | os.PathLike) -> UmiDataset:
     return out
 
 
-def make_sample(ds: UmiDataset, spec: PolicySpec, i: int, bounds: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray]:
-    """``(observations {key: (H, ...)}, actions (horizon, 10))`` of frame ``i`` (see the module docstring)."""
+def history_frames(key: ObsKey, i: int, bounds: np.ndarray) -> np.ndarray:
+    """``(H,)`` frame indices of observation ``key`` for a sample at frame ``i``, oldest first."""
+    s, e = bounds[i]
+    return np.clip(i - key.down_sample_steps * np.arange(key.horizon - 1, -1, -1), s, e - 1)
+
+
+def make_sample(
+    ds: UmiDataset, spec: PolicySpec, i: int, bounds: np.ndarray, images: bool = True
+) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """``(observations {key: (H, ...)}, actions (horizon, 10))`` of frame ``i`` (see the module
+    docstring); without ``images`` the camera streams are left out."""
     s, e = bounds[i]
     T_ref = ds.T_task_tcp[i]
     obs: dict[str, np.ndarray] = {}
-    for key in (*spec.rgb_keys, *spec.low_dim_keys):
-        idx = np.clip(i - key.down_sample_steps * np.arange(key.horizon - 1, -1, -1), s, e - 1)
+    for key in (*(spec.rgb_keys if images else ()), *spec.low_dim_keys):
+        idx = history_frames(key, i, bounds)
         if key.kind == "rgb":
             obs[key.name] = np.stack([prepare_image(ds.images[j], key.shape[1:]) for j in idx])
             continue

@@ -42,18 +42,27 @@ class ObsEncoder(nn.Module):
         self.key_model_map = nn.ModuleDict({k.name: build_encoder(spec.encoder) for k in spec.rgb_keys})
         self.transform = transform
 
+    def image_features(self, key: str, images: torch.Tensor) -> torch.Tensor:
+        """``(N, 3, S, S)`` images of stream ``key`` -> ``(N, D)`` features (after the transform)."""
+        if self.transform is not None:
+            images = self.transform(images)
+        return self.key_model_map[key].pooled(images)
+
+    def condition(self, image_features: dict[str, torch.Tensor], nobs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Global condition ``(B, G)`` from per-stream image features ``{key: (B, T, D)}`` and the
+        normalised low-dim observations ``{key: (B, T, d)}``, in UMI's order."""
+        b = next(iter(image_features.values())).shape[0] if image_features else next(iter(nobs.values())).shape[0]
+        parts = [image_features[key.name].reshape(b, -1) for key in self.spec.rgb_keys]
+        parts += [nobs[key.name].reshape(b, -1) for key in self.spec.low_dim_keys]
+        return torch.cat(parts, dim=-1)
+
     def forward(self, nobs: dict[str, torch.Tensor]) -> torch.Tensor:
-        b = next(iter(nobs.values())).shape[0]
-        features = []
+        features = {}
         for key in self.spec.rgb_keys:
             img = nobs[key.name]
-            flat = img.reshape(-1, *img.shape[2:])
-            if self.transform is not None:
-                flat = self.transform(flat)
-            features.append(self.key_model_map[key.name].pooled(flat).reshape(b, -1))
-        for key in self.spec.low_dim_keys:
-            features.append(nobs[key.name].reshape(b, -1))
-        return torch.cat(features, dim=-1)
+            flat = self.image_features(key.name, img.reshape(-1, *img.shape[2:]))
+            features[key.name] = flat.reshape(*img.shape[:2], -1)
+        return self.condition(features, nobs)
 
 
 class UmiDiffusionModel(nn.Module):
@@ -108,11 +117,18 @@ class UmiDiffusionModel(nn.Module):
         return self.normalizer.field("action").unnormalize(x)
 
     def compute_loss(
-        self, obs: dict[str, torch.Tensor], action: torch.Tensor, generator: torch.Generator | None = None
+        self,
+        obs: dict[str, torch.Tensor] | None,
+        action: torch.Tensor,
+        generator: torch.Generator | None = None,
+        cond: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """UMI's training loss: MSE between the predicted and the added noise (epsilon target)."""
-        self.check_observations(obs)
-        cond = self.encode(obs)
+        """UMI's training loss: MSE between the denoiser's output and its target (the added noise, or
+        the clean actions). ``cond`` is a precomputed global condition ``(B, G)`` used instead of
+        encoding ``obs`` (training on a frozen encoder's cached features)."""
+        if cond is None:
+            self.check_observations(obs)
+            cond = self.encode(obs)
         x0 = self.normalizer.field("action").normalize(action)
         noise = torch.randn(x0.shape, generator=generator).to(x0.device)
         perturbed = noise + INPUT_PERTURBATION * torch.randn(x0.shape, generator=generator).to(x0.device)

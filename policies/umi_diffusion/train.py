@@ -50,6 +50,7 @@ from policies.umi_diffusion.dataset import UmiDataset, make_sample, open_dataset
 from policies.umi_diffusion.fixtures import SIZES, fixture_cfg
 from policies.umi_diffusion.interpolation import resolve_config
 from policies.umi_diffusion.model import UmiDiffusionModel
+from policies.umi_diffusion.pretrain import CachedSamples, cached_features, pretrain_encoder
 from policies.umi_diffusion.spec import PolicySpec
 from policies.umi_diffusion.vit import ViTConfig
 
@@ -161,11 +162,17 @@ def train_policy(
     prediction_type: str = "sample",
     rotation_normalizer: str = "range",
     save_every: int | None = None,
+    encoder_pretrain_steps: int = 0,
+    encoder_pretrain_batch_size: int = 32,
     log_every: int = 50,
     log: Callable[[str], None] | None = print,
 ) -> TrainResult:
     """Train on ``dataset`` (UMI zarr layout, see :mod:`.dataset`) and write the UMI checkpoint ``out``
-    (also every ``save_every`` steps, so a long run can be evaluated or stopped early)."""
+    (also every ``save_every`` steps, so a long run can be evaluated or stopped early).
+
+    With ``encoder_pretrain_steps`` the encoder is first pre-trained on the demonstrations' key
+    poses, then frozen, and the diffusion steps train on its cached features (:mod:`.pretrain`);
+    0 is UMI's end-to-end recipe."""
     if save_every is not None and save_every < 1:
         raise ConfigError(f"save_every must be a positive number of steps, got {save_every}")
     if size not in SIZES:
@@ -190,6 +197,12 @@ def train_policy(
     fit_idx = rng.choice(len(ds), size=min(len(ds), 2048), replace=False)
     fit_normalizer(model, [make_sample(ds, spec, int(i), bounds) for i in fit_idx], rotation_normalizer)
     model.to(dev).train()
+    cached = None
+    if encoder_pretrain_steps:
+        pretrain_encoder(model, ds, steps=encoder_pretrain_steps, batch_size=encoder_pretrain_batch_size, rng=rng,
+                         device=dev, log=log)  # fmt: skip
+        model.obs_encoder.requires_grad_(False)
+        cached = CachedSamples(model, ds, cached_features(model, ds, dev, log=log), log=log)
     ema = copy.deepcopy(model).eval()
     params = [p for p in model.parameters() if p.requires_grad]
     opt = torch.optim.AdamW(params, lr=lr, betas=BETAS, eps=ADAM_EPS, weight_decay=WEIGHT_DECAY)
@@ -203,8 +216,13 @@ def train_policy(
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_factor)
     result = TrainResult(Path(out))
     for step in range(steps):
-        obs, act = _batch(ds, spec, rng.integers(0, len(ds), batch_size), bounds, dev)
-        loss = model.compute_loss(obs, act, gen)
+        idx = rng.integers(0, len(ds), batch_size)
+        if cached is None:
+            obs, act = _batch(ds, spec, idx, bounds, dev)
+            loss = model.compute_loss(obs, act, gen)
+        else:
+            cond, act = cached.batch(idx, dev)
+            loss = model.compute_loss(None, act, gen, cond=cond)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()

@@ -18,6 +18,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--size", choices=("tiny", "small", "umi"), default="small",
                         help="tiny: test-sized; small: a spatial-softmax CNN + a 16/32/64 U-Net that trains on a CPU; "
                              "umi: ViT-B/16 and UMI's U-Net")
+    parser.add_argument("--encoder-pretrain-steps", type=int, default=0,
+                        help="first pre-train the image encoder this many steps on the demonstrations' key poses, then "
+                             "freeze it and train the U-Net on its cached features (0: UMI's end-to-end training)")
+    parser.add_argument("--encoder-pretrain-batch-size", type=int, default=32,
+                        help="batch size of the pre-training stage (images are encoded at every step)")
     parser.add_argument("--device", default="cpu", help="cpu or cuda")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--prediction-type", choices=PREDICTION_TYPES, default="sample",
@@ -32,7 +37,8 @@ def run(args: argparse.Namespace) -> int:
     result = train_policy(args.dataset, args.out, steps=args.steps, batch_size=args.batch_size, size=args.size,
                           device=args.device, seed=args.seed, prediction_type=args.prediction_type,
                           rotation_normalizer=args.rotation_normalizer, lr=args.lr,
-                          save_every=args.save_every)  # fmt: skip
+                          save_every=args.save_every, encoder_pretrain_steps=args.encoder_pretrain_steps,
+                          encoder_pretrain_batch_size=args.encoder_pretrain_batch_size)  # fmt: skip
     print(f"wrote {result.checkpoint} after {result.steps} steps in {result.seconds:.1f} s; "
           f"final loss {result.losses[-1]:.4f}")
     return 0

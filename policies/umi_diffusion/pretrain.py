@@ -1,0 +1,197 @@
+"""Encoder pre-training on the demonstrations' own key poses, and training on a frozen encoder.
+
+UMI's image encoder starts from CLIP weights. From random weights, and at a CPU budget of a
+few thousand steps, the diffusion loss alone does not teach the encoder where the objects are:
+on the cup demonstrations the policy's prediction at the first frame was the same for every
+scene (0.3 cm spread against the demonstrations' 6.3 cm), it inferred the phase of the task from
+proprioception and went for the wrong place. This module gives the encoder what CLIP gives
+UMI's: features that say where things are. Two stages (``mobilize train-policy
+--encoder-pretrain-steps N``):
+
+1. :func:`pretrain_encoder` -- the policy's observation encoder (its image encoder, with the
+   training image transform, plus the low-dim observations) and a two-layer MLP head regress,
+   for every frame, **targets read from the demonstration itself**: the TCP positions of the
+   episode's key poses (:func:`key_frames`: where the gripper first closes, where it next
+   opens) and the action chunk's positions, all expressed in the frame's TCP frame and
+   standardised per dimension. No simulator state is used, so any UMI-layout dataset works.
+   The head is discarded.
+2. The encoder is frozen. :func:`cached_features` runs it once over every frame with the
+   inference-time ``"deterministic"`` transform (centre crop + resize, no colour jitter) and
+   :class:`CachedSamples` serves batches of (global condition, actions) from memory, so each
+   diffusion step costs only the U-Net.
+
+The checkpoint is a UMI checkpoint like any other (same architecture, same keys); only the
+recipe differs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from core.errors import ConfigError
+from policies.umi_diffusion.augment import ImageTransform
+from policies.umi_diffusion.dataset import UmiDataset, history_frames, make_sample
+from policies.umi_diffusion.model import UmiDiffusionModel
+from policies.umi_diffusion.observation import prepare_image
+
+#: a width below this fraction of the way from the episode's widest to its narrowest opening is "closed"
+CLOSED_FRACTION = 0.5
+#: hidden width of the pre-training head
+HEAD_WIDTH = 256
+#: Adam learning rate of the pre-training stage
+PRETRAIN_LR = 1.0e-3
+#: frames encoded per forward pass when caching features
+CACHE_BATCH = 256
+
+
+def key_frames(widths: np.ndarray) -> tuple[int, int]:
+    """``(close, reopen)`` frame indices in one episode's gripper widths ``(T,)`` [m]: the first
+    frame below :data:`CLOSED_FRACTION` of the opening range, and the first one back above it
+    after that. A key pose that never happens is the episode's last frame."""
+    widths = np.asarray(widths, dtype=np.float64)
+    last = len(widths) - 1
+    lo, hi = float(widths.min()), float(widths.max())
+    if hi - lo < 1e-4:
+        return last, last
+    threshold = hi - CLOSED_FRACTION * (hi - lo)
+    closed = np.flatnonzero(widths < threshold)
+    if not len(closed):
+        return last, last
+    close = int(closed[0])
+    reopened = np.flatnonzero(widths[close:] >= threshold)
+    return close, (close + int(reopened[0]) if len(reopened) else last)
+
+
+def episode_key_poses(ds: UmiDataset) -> np.ndarray:
+    """``(N, 2, 3)``: for every frame, its episode's close and reopen TCP positions [m], task frame."""
+    out = np.empty((len(ds), 2, 3))
+    start = 0
+    for end in ds.episode_ends:
+        close, reopen = key_frames(ds.gripper_width[start:end])
+        out[start:end, 0] = ds.T_task_tcp[start + close, :3, 3]
+        out[start:end, 1] = ds.T_task_tcp[start + reopen, :3, 3]
+        start = int(end)
+    return out
+
+
+def pretrain_targets(ds: UmiDataset, idx: np.ndarray, key_poses: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """``(B, 6 + 3 * horizon)`` targets of frames ``idx``: the key positions in each frame's TCP
+    frame [m], then the action chunk's positions ``actions[..., :3]`` (already relative)."""
+    T = ds.T_task_tcp[idx]
+    rel = np.einsum("bji,bkj->bki", T[:, :3, :3], key_poses[idx] - T[:, None, :3, 3])
+    return np.concatenate([rel.reshape(len(idx), -1), actions[..., :3].reshape(len(idx), -1)], axis=-1)
+
+
+def _image_batch(ds: UmiDataset, model: UmiDiffusionModel, idx: np.ndarray, bounds: np.ndarray, device):
+    samples = [make_sample(ds, model.spec, int(i), bounds) for i in idx]
+    obs = {k: torch.from_numpy(np.stack([s[0][k] for s in samples])).to(device) for k in samples[0][0]}
+    return obs, np.stack([s[1] for s in samples])
+
+
+def pretrain_encoder(
+    model: UmiDiffusionModel,
+    ds: UmiDataset,
+    *,
+    steps: int,
+    batch_size: int,
+    rng: np.random.Generator,
+    device: torch.device,
+    lr: float = PRETRAIN_LR,
+    log: Callable[[str], None] | None = print,
+    log_every: int = 50,
+) -> list[float]:
+    """Stage 1 (see the module docstring): trains ``model.obs_encoder`` in place; returns the losses
+    (MSE of the standardised targets; 1.0 is predicting the mean)."""
+    if steps < 1:
+        raise ConfigError(f"encoder pre-training needs at least one step, got {steps}")
+    bounds = ds.episode_bounds()
+    key_poses = episode_key_poses(ds)
+    probe = rng.choice(len(ds), size=min(len(ds), 2048), replace=False)
+    probe_actions = np.stack([make_sample(ds, model.spec, int(i), bounds, images=False)[1] for i in probe])
+    y = pretrain_targets(ds, probe, key_poses, probe_actions)
+    mean, std = y.mean(0), np.maximum(y.std(0), 1e-3)
+    with torch.no_grad():
+        dim = model.encode(_image_batch(ds, model, probe[:2], bounds, device)[0]).shape[-1]
+    head = nn.Sequential(nn.Linear(dim, HEAD_WIDTH), nn.Mish(), nn.Linear(HEAD_WIDTH, HEAD_WIDTH), nn.Mish(),
+                         nn.Linear(HEAD_WIDTH, y.shape[-1])).to(device)  # fmt: skip
+    params = [*model.obs_encoder.parameters(), *head.parameters()]
+    opt = torch.optim.Adam(params, lr=lr)
+    mean_t, std_t = (torch.as_tensor(v, dtype=torch.float32, device=device) for v in (mean, std))
+    losses = []
+    model.train()
+    for step in range(steps):
+        idx = rng.integers(0, len(ds), batch_size)
+        obs, actions = _image_batch(ds, model, idx, bounds, device)
+        target = torch.as_tensor(pretrain_targets(ds, idx, key_poses, actions), dtype=torch.float32, device=device)
+        target = (target - mean_t) / std_t
+        loss = F.mse_loss(head(model.encode(obs)), target)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        losses.append(float(loss.detach()))
+        if log is not None and (step % log_every == 0 or step == steps - 1):
+            log(f"encoder pre-training step {step:6d}  loss {losses[-1]:.4f} (1.0 = the mean)")
+    return losses
+
+
+@torch.no_grad()
+def cached_features(model: UmiDiffusionModel, ds: UmiDataset, device: torch.device,
+                    log: Callable[[str], None] | None = print) -> dict[str, torch.Tensor]:  # fmt: skip
+    """``{rgb key: (N, D)}``: the (frozen) image encoder's features of every frame, through the
+    ``"deterministic"`` transform the deployed policy uses."""
+    encoder = model.obs_encoder
+    transform = ImageTransform(model.spec.augment, "deterministic")
+    out = {}
+    for key in model.spec.rgb_keys:
+        chunks = []
+        for start in range(0, len(ds), CACHE_BATCH):
+            stop = min(len(ds), start + CACHE_BATCH)
+            images = np.stack([prepare_image(ds.images[j], key.shape[1:]) for j in range(start, stop)])
+            chunks.append(encoder.key_model_map[key.name].pooled(transform(torch.from_numpy(images).to(device))))
+        out[key.name] = torch.cat(chunks)
+        if log is not None:
+            log(f"cached {key.name} features of {len(ds)} frames: {tuple(out[key.name].shape)}")
+    return out
+
+
+class CachedSamples:
+    """Training batches ``(global condition (B, G), actions (B, horizon, 10))`` for a frozen encoder.
+
+    The low-dim observations and the actions of every frame are assembled once with
+    :func:`~.dataset.make_sample` (the code inference uses); the condition is put together by
+    :meth:`~.model.ObsEncoder.condition`, in the order the policy uses.
+    """
+
+    def __init__(self, model: UmiDiffusionModel, ds: UmiDataset, features: dict[str, torch.Tensor],
+                 log: Callable[[str], None] | None = print) -> None:  # fmt: skip
+        self.model = model
+        self.features = features
+        bounds = ds.episode_bounds()
+        spec = model.spec
+        low_dim: dict[str, list[np.ndarray]] = {k.name: [] for k in spec.low_dim_keys}
+        actions = []
+        for i in range(len(ds)):
+            obs, act = make_sample(ds, spec, i, bounds, images=False)
+            for name, value in obs.items():
+                low_dim[name].append(value)
+            actions.append(act)
+        self.low_dim = {name: torch.from_numpy(np.stack(v)) for name, v in low_dim.items()}
+        self.actions = torch.from_numpy(np.stack(actions))
+        self.history = {k.name: torch.from_numpy(np.stack([history_frames(k, i, bounds) for i in range(len(ds))]))
+                        for k in spec.rgb_keys}  # fmt: skip
+        if log is not None:
+            log(f"assembled low-dim observations and actions of {len(ds)} frames")
+
+    def __len__(self) -> int:
+        return len(self.actions)
+
+    def batch(self, idx: np.ndarray, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+        idx_t = torch.from_numpy(np.asarray(idx))
+        nobs = self.model.normalizer.normalize({name: v[idx_t].to(device) for name, v in self.low_dim.items()})
+        images = {name: self.features[name][self.history[name][idx_t]].to(device) for name in self.history}
+        return self.model.obs_encoder.condition(images, nobs), self.actions[idx_t].to(device)

@@ -1,0 +1,138 @@
+"""Encoder pre-training on demonstration key poses, and training on a frozen encoder's features."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from core import geometry as geo
+from core.errors import ConfigError
+from policies.umi_diffusion.augment import ImageTransform
+from policies.umi_diffusion.checkpoint import read_checkpoint
+from policies.umi_diffusion.config import UmiDiffusionOptions
+from policies.umi_diffusion.dataset import UmiDataset, make_sample, open_dataset, write_episodes
+from policies.umi_diffusion.fixtures import fixture_spec
+from policies.umi_diffusion.model import UmiDiffusionModel
+from policies.umi_diffusion.policy import UmiDiffusionPolicy
+from policies.umi_diffusion.pretrain import (
+    CachedSamples,
+    cached_features,
+    episode_key_poses,
+    key_frames,
+    pretrain_encoder,
+    pretrain_targets,
+)
+from policies.umi_diffusion.train import fit_normalizer, train_policy
+
+IMAGE = 32
+OPEN, CLOSED = 0.085, 0.06
+
+
+def _widths(n: int, close: int, reopen: int) -> np.ndarray:
+    w = np.full(n, OPEN)
+    w[close:reopen] = CLOSED
+    return w
+
+
+def _episodes(n_episodes: int = 2, n: int = 40, seed: int = 0) -> list[dict[str, np.ndarray]]:
+    rng = np.random.default_rng(seed)
+    out = []
+    for e in range(n_episodes):
+        t = np.arange(n) / 59.94
+        p = np.stack([0.3 + 0.3 * t, 0.1 * np.sin(4 * t + e), 0.25 - 0.2 * t], -1)
+        R = geo.rotvec_to_matrix(np.stack([np.pi + 0 * t, 0.3 * t, 0.2 * e + 0 * t], -1))
+        img = rng.integers(0, 256, (n, IMAGE, IMAGE, 3), dtype=np.uint8)
+        out.append({"camera0_rgb": img, "T_task_tcp": geo.make_transform(R, p),
+                    "gripper_width": _widths(n, 10 + 5 * e, 30)})  # fmt: skip
+    return out
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    path = write_episodes(tmp_path_factory.mktemp("ds") / "keys.zarr", _episodes())
+    return path, open_dataset(path)
+
+
+def _model(ds: UmiDataset) -> UmiDiffusionModel:
+    torch.manual_seed(0)
+    spec = fixture_spec("small", image_size=IMAGE)
+    model = UmiDiffusionModel(spec, ImageTransform(spec.augment, "umi", torch.Generator().manual_seed(1)))
+    bounds = ds.episode_bounds()
+    fit_normalizer(model, [make_sample(ds, spec, i, bounds) for i in range(len(ds))])
+    return model
+
+
+def test_key_frames_are_the_first_close_and_the_next_reopen():
+    assert key_frames(_widths(50, 12, 31)) == (12, 31)
+    assert key_frames(_widths(50, 12, 50)) == (12, 49), "never reopens: the last frame"
+    assert key_frames(np.full(20, OPEN)) == (19, 19), "never closes: the last frame"
+    # a slow close crosses the half-way width once
+    assert key_frames(np.linspace(OPEN, CLOSED, 11)) == (6, 10)
+
+
+def test_key_poses_belong_to_each_frames_own_episode(dataset):
+    _, ds = dataset
+    poses = episode_key_poses(ds)
+    np.testing.assert_allclose(poses[0, 0], ds.T_task_tcp[10, :3, 3])
+    np.testing.assert_allclose(poses[39, 1], ds.T_task_tcp[30, :3, 3])
+    np.testing.assert_allclose(poses[40, 0], ds.T_task_tcp[40 + 15, :3, 3])
+    np.testing.assert_allclose(poses[79, 1], ds.T_task_tcp[40 + 30, :3, 3])
+
+
+@settings(max_examples=30, deadline=None)
+@given(i=st.integers(0, 79))
+def test_targets_are_key_positions_in_the_tcp_frame(dataset, i):
+    """Mapping a target back through the frame's TCP pose gives the task-frame key position."""
+    _, ds = dataset
+    poses = episode_key_poses(ds)
+    actions = make_sample(ds, fixture_spec("small", image_size=IMAGE), i, ds.episode_bounds(), images=False)[1][None]
+    y = pretrain_targets(ds, np.array([i]), poses, actions)[0]
+    T = ds.T_task_tcp[i]
+    for k in range(2):
+        np.testing.assert_allclose(T[:3, :3] @ y[3 * k : 3 * k + 3] + T[:3, 3], poses[i, k], atol=1e-9)
+    np.testing.assert_allclose(y[6:], actions[0, :, :3].reshape(-1))
+
+
+def test_cached_condition_equals_the_policys_own_encoding(dataset):
+    """The frozen-encoder batches give the global condition the deployed policy computes."""
+    _, ds = dataset
+    model = _model(ds).eval()
+    cache = CachedSamples(model, ds, cached_features(model, ds, torch.device("cpu"), log=None), log=None)
+    idx = np.array([0, 1, 7, 39, 40, 41, 79])
+    cond, actions = cache.batch(idx, torch.device("cpu"))
+    bounds = ds.episode_bounds()
+    samples = [make_sample(ds, model.spec, int(i), bounds) for i in idx]
+    obs = {k: torch.from_numpy(np.stack([s[0][k] for s in samples])) for k in samples[0][0]}
+    model.obs_encoder.transform = ImageTransform(model.spec.augment, "deterministic")
+    with torch.no_grad():
+        torch.testing.assert_close(cond, model.encode(obs), rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(actions, torch.from_numpy(np.stack([s[1] for s in samples])))
+
+
+def test_pretraining_fits_the_key_poses(dataset):
+    _, ds = dataset
+    model = _model(ds)
+    losses = pretrain_encoder(model, ds, steps=60, batch_size=16, rng=np.random.default_rng(0),
+                              device=torch.device("cpu"), log=None)  # fmt: skip
+    assert np.mean(losses[-10:]) < 0.5 * np.mean(losses[:10])
+    with pytest.raises(ConfigError, match="at least one step"):
+        pretrain_encoder(model, ds, steps=0, batch_size=4, rng=np.random.default_rng(0), device=torch.device("cpu"))
+
+
+def test_training_on_a_frozen_encoder_keeps_it_and_writes_a_runnable_checkpoint(dataset, tmp_path):
+    path, ds = dataset
+    out = tmp_path / "pretrained.ckpt"
+    lines: list[str] = []
+    result = train_policy(path, out, steps=3, batch_size=8, size="small", encoder_pretrain_steps=2,
+                          encoder_pretrain_batch_size=4, log=lines.append)  # fmt: skip
+    assert any(line.startswith("cached camera0_rgb features of 80 frames") for line in lines)
+    assert len(result.losses) == 3 and all(np.isfinite(result.losses))
+    policy = UmiDiffusionPolicy(UmiDiffusionOptions(checkpoint=out, augmentation="deterministic"))
+    assert policy.spec.encoder.feature_dim == 128
+    weights = read_checkpoint(out).state_dicts
+    encoder = {k: v for k, v in weights["model"].items() if k.startswith("obs_encoder.")}
+    assert encoder and all(torch.equal(v, weights["ema_model"][k]) for k, v in encoder.items()), (
+        "a frozen encoder is the same in the model and its EMA")
