@@ -13,8 +13,13 @@ Architecture (``model_name`` :data:`CNN_MODEL_NAME` in the UMI config's ``obs_en
     layers.i.norm   GroupNorm(C_i // 8 groups) + ReLU          for all but the last layer
     layers.-1.conv  Conv2d(3x3, stride 1, padding 1): C keypoint maps (no norm, no ReLU)
     spatial softmax: per map, the expected (x, y) in [-1, 1] under softmax(map)
+    (k - feature_mean) / feature_std   fixed buffers (0 and 1 unless set)
 
-Input ``(N, 3, S, S)`` floats in [0, 1]; output ``(N, 2 C)``: ``[x_1..x_C, y_1..y_C]``. The
+Input ``(N, 3, S, S)`` floats in [0, 1]; output ``(N, 2 C)``: ``[x_1..x_C, y_1..y_C]``,
+standardised by the buffers ``feature_mean`` / ``feature_std`` ``(2C,)``. Keypoints of a
+trained encoder move by a few hundredths between scenes; the pre-training recipe
+(:mod:`.pretrain`) sets the buffers from the data so that the U-Net's conditioning sees
+unit-variance features, as the normaliser gives it for the low-dim observations. The
 architecture is read back from the weights' shapes (:func:`cnn_config`); the image size comes
 from the checkpoint's ``shape_meta``.
 """
@@ -83,6 +88,16 @@ class ConvEncoder(nn.Module):
         self.layers = nn.ModuleList(
             _ConvLayer(widths[i], widths[i + 1], k, last=i == len(cfg.kernels) - 1) for i, k in enumerate(cfg.kernels)
         )
+        self.register_buffer("feature_mean", torch.zeros(cfg.feature_dim))
+        self.register_buffer("feature_std", torch.ones(cfg.feature_dim))
+
+    @torch.no_grad()
+    def set_feature_statistics(self, mean: torch.Tensor, std: torch.Tensor) -> None:
+        """Standardise the output with these ``(2C,)`` keypoint statistics (of unstandardised features)."""
+        if torch.any(std <= 0):
+            raise CheckpointError("feature standard deviations must be positive")
+        self.feature_mean.copy_(mean)
+        self.feature_std.copy_(std)
 
     def pooled(self, x: torch.Tensor) -> torch.Tensor:
         """The image feature ``(N, 2C)`` the policy conditions on."""
@@ -91,7 +106,7 @@ class ConvEncoder(nn.Module):
             raise CheckpointError(f"the image encoder takes {size}x{size} images, got {tuple(x.shape[-2:])}")
         for layer in self.layers:
             x = layer(x)
-        return spatial_softmax(x)
+        return (spatial_softmax(x) - self.feature_mean) / self.feature_std
 
     forward = pooled
 

@@ -16,8 +16,11 @@ UMI's: features that say where things are. Two stages (``mobilize train-policy
    standardised per dimension. No simulator state is used, so any UMI-layout dataset works.
    The head is discarded.
 2. The encoder is frozen. :func:`cached_features` runs it once over every frame with the
-   inference-time ``"deterministic"`` transform (centre crop + resize, no colour jitter) and
-   :class:`CachedSamples` serves batches of (global condition, actions) from memory, so each
+   inference-time ``"deterministic"`` transform (centre crop + resize, no colour jitter);
+   :func:`standardise_features` stores the features' mean and standard deviation in a CNN
+   encoder, whose output is then unit-variance like the normalised low-dim observations (raw
+   keypoints move by a few hundredths between scenes, and a U-Net fed them ignored the image at
+   the start of an episode); :class:`CachedSamples` serves batches of (global condition, actions) from memory, so each
    diffusion step costs only the U-Net.
 
 The checkpoint is a UMI checkpoint like any other (same architecture, same keys); only the
@@ -35,6 +38,7 @@ from torch import nn
 
 from core.errors import ConfigError
 from policies.umi_diffusion.augment import ImageTransform
+from policies.umi_diffusion.cnn import ConvEncoder
 from policies.umi_diffusion.dataset import UmiDataset, history_frames, make_sample
 from policies.umi_diffusion.model import UmiDiffusionModel
 from policies.umi_diffusion.observation import prepare_image
@@ -47,6 +51,8 @@ HEAD_WIDTH = 256
 PRETRAIN_LR = 1.0e-3
 #: frames encoded per forward pass when caching features
 CACHE_BATCH = 256
+#: smallest keypoint standard deviation the standardisation divides by
+FEATURE_STD_FLOOR = 1.0e-3
 
 
 def key_frames(widths: np.ndarray) -> tuple[int, int]:
@@ -156,6 +162,23 @@ def cached_features(model: UmiDiffusionModel, ds: UmiDataset, device: torch.devi
         out[key.name] = torch.cat(chunks)
         if log is not None:
             log(f"cached {key.name} features of {len(ds)} frames: {tuple(out[key.name].shape)}")
+    return out
+
+
+@torch.no_grad()
+def standardise_features(model: UmiDiffusionModel, features: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """Set each CNN encoder's output statistics (:meth:`~.cnn.ConvEncoder.set_feature_statistics`)
+    from its cached ``features`` and return them standardised; other encoders are left as they are."""
+    out = {}
+    for name, f in features.items():
+        encoder = model.obs_encoder.key_model_map[name]
+        if not isinstance(encoder, ConvEncoder):
+            out[name] = f
+            continue
+        raw = f * encoder.feature_std + encoder.feature_mean
+        mean, std = raw.mean(0), raw.std(0).clamp_min(FEATURE_STD_FLOOR)
+        encoder.set_feature_statistics(mean, std)
+        out[name] = (raw - mean) / std
     return out
 
 

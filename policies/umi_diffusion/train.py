@@ -50,7 +50,7 @@ from policies.umi_diffusion.dataset import UmiDataset, make_sample, open_dataset
 from policies.umi_diffusion.fixtures import SIZES, fixture_cfg
 from policies.umi_diffusion.interpolation import resolve_config
 from policies.umi_diffusion.model import UmiDiffusionModel
-from policies.umi_diffusion.pretrain import CachedSamples, cached_features, pretrain_encoder
+from policies.umi_diffusion.pretrain import CachedSamples, cached_features, pretrain_encoder, standardise_features
 from policies.umi_diffusion.spec import PolicySpec
 from policies.umi_diffusion.vit import ViTConfig
 
@@ -202,7 +202,8 @@ def train_policy(
         pretrain_encoder(model, ds, steps=encoder_pretrain_steps, batch_size=encoder_pretrain_batch_size, rng=rng,
                          device=dev, log=log)  # fmt: skip
         model.obs_encoder.requires_grad_(False)
-        cached = CachedSamples(model, ds, cached_features(model, ds, dev, log=log), log=log)
+        features = standardise_features(model, cached_features(model, ds, dev, log=log))
+        cached = CachedSamples(model, ds, features, log=log)
     ema = copy.deepcopy(model).eval()
     params = [p for p in model.parameters() if p.requires_grad]
     opt = torch.optim.AdamW(params, lr=lr, betas=BETAS, eps=ADAM_EPS, weight_decay=WEIGHT_DECAY)

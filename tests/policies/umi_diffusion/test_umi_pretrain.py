@@ -24,6 +24,7 @@ from policies.umi_diffusion.pretrain import (
     key_frames,
     pretrain_encoder,
     pretrain_targets,
+    standardise_features,
 )
 from policies.umi_diffusion.train import fit_normalizer, train_policy
 
@@ -100,7 +101,11 @@ def test_cached_condition_equals_the_policys_own_encoding(dataset):
     """The frozen-encoder batches give the global condition the deployed policy computes."""
     _, ds = dataset
     model = _model(ds).eval()
-    cache = CachedSamples(model, ds, cached_features(model, ds, torch.device("cpu"), log=None), log=None)
+    features = standardise_features(model, cached_features(model, ds, torch.device("cpu"), log=None))
+    f = features["camera0_rgb"]
+    torch.testing.assert_close(f.mean(0), torch.zeros(f.shape[1]), atol=1e-4, rtol=0)
+    torch.testing.assert_close(f.std(0), torch.ones(f.shape[1]), atol=1e-3, rtol=0)
+    cache = CachedSamples(model, ds, features, log=None)
     idx = np.array([0, 1, 7, 39, 40, 41, 79])
     cond, actions = cache.batch(idx, torch.device("cpu"))
     bounds = ds.episode_bounds()
@@ -136,3 +141,5 @@ def test_training_on_a_frozen_encoder_keeps_it_and_writes_a_runnable_checkpoint(
     encoder = {k: v for k, v in weights["model"].items() if k.startswith("obs_encoder.")}
     assert encoder and all(torch.equal(v, weights["ema_model"][k]) for k, v in encoder.items()), (
         "a frozen encoder is the same in the model and its EMA")
+    std = encoder["obs_encoder.key_model_map.camera0_rgb.feature_std"]
+    assert not torch.equal(std, torch.ones_like(std)), "the feature statistics are saved with the weights"
