@@ -48,21 +48,35 @@ class ObsEncoder(nn.Module):
             images = self.transform(images)
         return self.key_model_map[key].pooled(images)
 
-    def condition(self, image_features: dict[str, torch.Tensor], nobs: dict[str, torch.Tensor]) -> torch.Tensor:
+    def condition(
+        self,
+        image_features: dict[str, torch.Tensor],
+        nobs: dict[str, torch.Tensor],
+        low_dim_noise: float = 0.0,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
         """Global condition ``(B, G)`` from per-stream image features ``{key: (B, T, D)}`` and the
-        normalised low-dim observations ``{key: (B, T, d)}``, in UMI's order."""
+        normalised low-dim observations ``{key: (B, T, d)}``, in UMI's order. ``low_dim_noise``
+        (training only) adds Gaussian noise of that standard deviation, in normalised units, to
+        the low-dim part."""
         b = next(iter(image_features.values())).shape[0] if image_features else next(iter(nobs.values())).shape[0]
         parts = [image_features[key.name].reshape(b, -1) for key in self.spec.rgb_keys]
-        parts += [nobs[key.name].reshape(b, -1) for key in self.spec.low_dim_keys]
-        return torch.cat(parts, dim=-1)
+        low_dim = [nobs[key.name].reshape(b, -1) for key in self.spec.low_dim_keys]
+        if low_dim_noise > 0 and low_dim:
+            flat = torch.cat(low_dim, dim=-1)
+            noise = torch.randn(flat.shape, generator=generator).to(flat.device)
+            low_dim = [flat + low_dim_noise * noise]
+        return torch.cat(parts + low_dim, dim=-1)
 
-    def forward(self, nobs: dict[str, torch.Tensor]) -> torch.Tensor:
+    def forward(
+        self, nobs: dict[str, torch.Tensor], low_dim_noise: float = 0.0, generator: torch.Generator | None = None
+    ) -> torch.Tensor:
         features = {}
         for key in self.spec.rgb_keys:
             img = nobs[key.name]
             flat = self.image_features(key.name, img.reshape(-1, *img.shape[2:]))
             features[key.name] = flat.reshape(*img.shape[:2], -1)
-        return self.condition(features, nobs)
+        return self.condition(features, nobs, low_dim_noise, generator)
 
 
 class UmiDiffusionModel(nn.Module):
@@ -98,9 +112,12 @@ class UmiDiffusionModel(nn.Module):
             batch = x.shape[0]
         return int(batch or 0)
 
-    def encode(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+    def encode(
+        self, obs: dict[str, torch.Tensor], low_dim_noise: float = 0.0, generator: torch.Generator | None = None
+    ) -> torch.Tensor:
         used = {k.name for k in (*self.spec.rgb_keys, *self.spec.low_dim_keys)}
-        return self.obs_encoder(self.normalizer.normalize({k: v for k, v in obs.items() if k in used}))
+        nobs = self.normalizer.normalize({k: v for k, v in obs.items() if k in used})
+        return self.obs_encoder(nobs, low_dim_noise, generator)
 
     @torch.no_grad()
     def predict_action(self, obs: dict[str, torch.Tensor], generator: torch.Generator | None = None) -> torch.Tensor:
@@ -122,13 +139,15 @@ class UmiDiffusionModel(nn.Module):
         action: torch.Tensor,
         generator: torch.Generator | None = None,
         cond: torch.Tensor | None = None,
+        low_dim_noise: float = 0.0,
     ) -> torch.Tensor:
         """UMI's training loss: MSE between the denoiser's output and its target (the added noise, or
         the clean actions). ``cond`` is a precomputed global condition ``(B, G)`` used instead of
-        encoding ``obs`` (training on a frozen encoder's cached features)."""
+        encoding ``obs`` (training on a frozen encoder's cached features); ``low_dim_noise`` (see
+        :meth:`ObsEncoder.condition`) applies when ``obs`` is encoded here."""
         if cond is None:
             self.check_observations(obs)
-            cond = self.encode(obs)
+            cond = self.encode(obs, low_dim_noise, generator)
         x0 = self.normalizer.field("action").normalize(action)
         noise = torch.randn(x0.shape, generator=generator).to(x0.device)
         perturbed = noise + INPUT_PERTURBATION * torch.randn(x0.shape, generator=generator).to(x0.device)

@@ -213,8 +213,11 @@ class CachedSamples:
     def __len__(self) -> int:
         return len(self.actions)
 
-    def batch(self, idx: np.ndarray, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+    def batch(
+        self, idx: np.ndarray, device: torch.device, low_dim_noise: float = 0.0, generator: torch.Generator | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         idx_t = torch.from_numpy(np.asarray(idx))
         nobs = self.model.normalizer.normalize({name: v[idx_t].to(device) for name, v in self.low_dim.items()})
         images = {name: self.features[name][self.history[name][idx_t]].to(device) for name in self.history}
-        return self.model.obs_encoder.condition(images, nobs), self.actions[idx_t].to(device)
+        cond = self.model.obs_encoder.condition(images, nobs, low_dim_noise, generator)
+        return cond, self.actions[idx_t].to(device)

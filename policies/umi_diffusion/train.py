@@ -164,6 +164,7 @@ def train_policy(
     save_every: int | None = None,
     encoder_pretrain_steps: int = 0,
     encoder_pretrain_batch_size: int = 32,
+    low_dim_noise: float = 0.0,
     log_every: int = 50,
     log: Callable[[str], None] | None = print,
 ) -> TrainResult:
@@ -172,7 +173,11 @@ def train_policy(
 
     With ``encoder_pretrain_steps`` the encoder is first pre-trained on the demonstrations' key
     poses, then frozen, and the diffusion steps train on its cached features (:mod:`.pretrain`);
-    0 is UMI's end-to-end recipe."""
+    0 is UMI's end-to-end recipe. ``low_dim_noise`` adds Gaussian noise of that standard
+    deviation (normalised units) to the low-dim observations of every training sample, so the
+    policy does not lean on details of its proprioceptive history that differ at deployment."""
+    if low_dim_noise < 0:
+        raise ConfigError(f"low_dim_noise must be >= 0, got {low_dim_noise}")
     if save_every is not None and save_every < 1:
         raise ConfigError(f"save_every must be a positive number of steps, got {save_every}")
     if size not in SIZES:
@@ -220,9 +225,9 @@ def train_policy(
         idx = rng.integers(0, len(ds), batch_size)
         if cached is None:
             obs, act = _batch(ds, spec, idx, bounds, dev)
-            loss = model.compute_loss(obs, act, gen)
+            loss = model.compute_loss(obs, act, gen, low_dim_noise=low_dim_noise)
         else:
-            cond, act = cached.batch(idx, dev)
+            cond, act = cached.batch(idx, dev, low_dim_noise, gen)
             loss = model.compute_loss(None, act, gen, cond=cond)
         opt.zero_grad(set_to_none=True)
         loss.backward()

@@ -23,6 +23,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "freeze it and train the U-Net on its cached features (0: UMI's end-to-end training)")
     parser.add_argument("--encoder-pretrain-batch-size", type=int, default=32,
                         help="batch size of the pre-training stage (images are encoded at every step)")
+    parser.add_argument("--low-dim-noise", type=float, default=0.0,
+                        help="std of Gaussian noise added to the normalised low-dim observations in training (0: none, "
+                             "as UMI)")
     parser.add_argument("--device", default="cpu", help="cpu or cuda")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--prediction-type", choices=PREDICTION_TYPES, default="sample",
@@ -38,7 +41,8 @@ def run(args: argparse.Namespace) -> int:
                           device=args.device, seed=args.seed, prediction_type=args.prediction_type,
                           rotation_normalizer=args.rotation_normalizer, lr=args.lr,
                           save_every=args.save_every, encoder_pretrain_steps=args.encoder_pretrain_steps,
-                          encoder_pretrain_batch_size=args.encoder_pretrain_batch_size)  # fmt: skip
+                          encoder_pretrain_batch_size=args.encoder_pretrain_batch_size,
+                          low_dim_noise=args.low_dim_noise)  # fmt: skip
     print(f"wrote {result.checkpoint} after {result.steps} steps in {result.seconds:.1f} s; "
           f"final loss {result.losses[-1]:.4f}")
     return 0

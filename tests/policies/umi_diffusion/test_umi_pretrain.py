@@ -143,3 +143,18 @@ def test_training_on_a_frozen_encoder_keeps_it_and_writes_a_runnable_checkpoint(
         "a frozen encoder is the same in the model and its EMA")
     std = encoder["obs_encoder.key_model_map.camera0_rgb.feature_std"]
     assert not torch.equal(std, torch.ones_like(std)), "the feature statistics are saved with the weights"
+
+
+def test_low_dim_noise_perturbs_only_the_low_dim_part(dataset):
+    _, ds = dataset
+    model = _model(ds).eval()
+    features = cached_features(model, ds, torch.device("cpu"), log=None)
+    cache = CachedSamples(model, ds, features, log=None)
+    idx = np.arange(80)
+    clean, _ = cache.batch(idx, torch.device("cpu"))
+    noisy, _ = cache.batch(idx, torch.device("cpu"), low_dim_noise=0.2, generator=torch.Generator().manual_seed(0))
+    image_dims = sum(k.horizon * model.spec.encoder.feature_dim for k in model.spec.rgb_keys)
+    torch.testing.assert_close(noisy[:, :image_dims], clean[:, :image_dims])
+    assert float((noisy[:, image_dims:] - clean[:, image_dims:]).std()) == pytest.approx(0.2, rel=0.1)
+    with pytest.raises(ConfigError, match="low_dim_noise"):
+        train_policy(dataset[0], "unused.ckpt", steps=1, low_dim_noise=-0.1, log=None)
