@@ -43,21 +43,35 @@ def decode_poses(actions: np.ndarray, T_task_ref: np.ndarray) -> tuple[np.ndarra
     return np.asarray(T_task_ref) @ T_rel, a[:, 9].copy()
 
 
+def squeezed_widths(widths: np.ndarray, offset: float, open_width: float) -> np.ndarray:
+    """Commanded gripper widths [m] for predicted ``widths``: ``offset`` narrower once a width is
+    ``offset`` or more below ``open_width`` (the demonstrations' widest), ramping in linearly
+    above that, so the fully open gripper stays fully open; never below 0.
+
+    The actions are demonstrated *measured* widths: on an object they equal its width, and a
+    position-controlled gripper commanded exactly that holds it without squeezing.
+    """
+    widths = np.asarray(widths, dtype=np.float64)
+    return np.maximum(widths - np.clip(open_width - widths, 0.0, offset), 0.0)
+
+
 def decode_actions(
     actions: np.ndarray,
     T_task_ref: np.ndarray,
     t_ref: float,
     dt: float,
     latency: float = 0.0,
+    width_offset: float = 0.0,
+    open_width: float = np.inf,
 ) -> Trajectory:
     """A task-frame :class:`Trajectory` of ``(N, 10)`` actions predicted at observation time ``t_ref``.
 
     Step ``k`` is at ``t_ref + k * dt - latency``; steps before ``t_ref`` are dropped. If every
     step is (the latency exceeds the horizon), the last pose is held from ``t_ref`` on and a
-    warning is logged.
+    warning is logged. Widths [m] go through :func:`squeezed_widths`.
     """
     T, widths = decode_poses(actions, T_task_ref)
-    widths = np.maximum(widths, 0.0)
+    widths = squeezed_widths(widths, width_offset, open_width)
     times = t_ref + dt * np.arange(len(T)) - latency
     keep = times >= t_ref - TIME_EPS
     if not np.any(keep):

@@ -25,6 +25,22 @@ class UmiDiffusionOptions(BaseModel):
     latency_s: float = Field(
         0.0, ge=0, description="policy-to-robot action latency [s]: every step is scheduled this much earlier"
     )
+    gripper_width_offset_m: float = Field(
+        0.0,
+        ge=0,
+        description="command a closing gripper this much narrower than predicted [m] (ramped in over the first "
+        "offset below the demonstrations' widest opening): the actions are demonstrated *measured* widths, which on "
+        "an object equal its width, so a position-controlled gripper commanded exactly that does not squeeze",
+    )
+    anchor: Literal["observed", "planned"] = Field(
+        "observed",
+        description="pose the relative actions are composed onto: 'observed' = the observation's TCP pose (UMI); "
+        "'planned' = the policy's previous plan at the observation time, so that a controller's tracking lag is "
+        "not lost at every re-plan (falls back to the observed pose when they differ by more than "
+        "anchor_max_deviation_m / _rad, or when there is no plan covering that time)",
+    )
+    anchor_max_deviation_m: float = Field(0.03, gt=0, description="'planned' anchor: largest position deviation [m]")
+    anchor_max_deviation_rad: float = Field(0.3, gt=0, description="'planned' anchor: largest rotation deviation [rad]")
     camera: str = Field("wrist_camera", description="name of the wrist camera the runtime renders")
     weights: Literal["auto", "model", "ema_model"] = Field(
         "auto", description="which state dict to run; 'auto' = ema_model when cfg.training.use_ema"

@@ -3,7 +3,17 @@
 Each ``predict(obs)`` adds ``obs`` to the policy's own observation history, assembles the UMI
 inputs at ``obs.t`` (:mod:`.observation`), samples an action chunk with DDIM (:mod:`.model`)
 and returns it as a task-frame trajectory (:mod:`.action`): step ``k`` at
-``obs.t + k * dt - latency``, relative poses composed onto ``obs.T_task_tcp``.
+``obs.t + k * dt - latency``, relative poses composed onto ``obs.T_task_tcp`` (UMI) or, with
+``anchor = "planned"``, onto the policy's previous plan at ``obs.t``.
+
+Why the planned anchor: the actions are the demonstration's *measured* future poses relative to
+the current one. A controller that lags its target by ``e`` when a new chunk arrives restarts
+from the measured pose and so drops ``e`` at every re-plan; at 5 Hz on the simulated gripper,
+replaying a demonstration's own action chunks fell 5 cm short of the cup and 0.23 rad short of
+its wrist turn. Composing onto the previous plan keeps the commanded path continuous, while the
+observations (the network's inputs) stay the measured ones; a plan that has drifted more than
+``anchor_max_deviation_*`` from the measured pose (a blocked motion, a push) is dropped for the
+measured pose.
 
 ``dt`` comes from the checkpoint (``down_sample_steps / 59.94`` s); overriding it is allowed
 but logged as a warning, since the network was trained with that spacing. ``observe(obs)``
@@ -18,6 +28,7 @@ import logging
 import numpy as np
 import torch
 
+from core import geometry as geo
 from core.interfaces.policy import ObservationSpec, TrajectoryPolicy
 from core.registry import BuildContext
 from core.trajectory import Trajectory
@@ -50,6 +61,9 @@ class UmiDiffusionPolicy(TrajectoryPolicy):
         self.model.obs_encoder.transform = ImageTransform(self.spec.augment, options.augmentation, self.transform_generator)
         self.model.set_num_inference_steps(options.num_inference_steps)
         self.rate_hz = options.rate_hz
+        #: the widest gripper opening in the training actions [m] (the normaliser's statistics)
+        stats = self.model.normalizer.field("action").input_stats
+        self.open_width = float(stats["max"][9]) if "max" in stats else float("inf")
         self.observation_spec = ObservationSpec(cameras={options.camera: self.spec.image_size})
         self.action_dt = self._dt("action_dt_s", options.action_dt_s, self.spec.action_dt)
         obs_dt = self._dt("obs_dt_s", options.obs_dt_s, self.spec.obs_dt)
@@ -79,6 +93,20 @@ class UmiDiffusionPolicy(TrajectoryPolicy):
         self.transform_generator.manual_seed(seed + 1)
         self.history.reset()
         self._T_task_start = None
+        self._plan: Trajectory | None = None
+
+    def anchor_pose(self, obs: Observation) -> np.ndarray:
+        """``(4, 4)`` task-frame pose the next action chunk is composed onto (see the module docstring)."""
+        observed = np.asarray(obs.T_task_tcp, dtype=np.float64)
+        plan = self._plan
+        if self.options.anchor == "observed" or plan is None or not plan.start <= obs.t <= plan.end:
+            return observed
+        planned = plan.sample_transforms(obs.t)[0]
+        drift_m = float(np.linalg.norm(planned[:3, 3] - observed[:3, 3]))
+        drift_rad = float(geo.geodesic_angle(planned[:3, :3], observed[:3, :3]))
+        if drift_m > self.options.anchor_max_deviation_m or drift_rad > self.options.anchor_max_deviation_rad:
+            return observed
+        return planned
 
     def observe(self, obs: Observation) -> None:
         """Add an observation to the history without predicting."""
@@ -93,4 +121,6 @@ class UmiDiffusionPolicy(TrajectoryPolicy):
         )
         batch = {k: torch.from_numpy(v)[None].to(self.device) for k, v in inputs.items()}
         actions = self.model.predict_action(batch, self._generator)[0].cpu().double().numpy()
-        return decode_actions(actions, obs.T_task_tcp, obs.t, self.action_dt, self.options.latency_s)
+        self._plan = decode_actions(actions, self.anchor_pose(obs), obs.t, self.action_dt, self.options.latency_s,
+                                    self.options.gripper_width_offset_m, self.open_width)  # fmt: skip
+        return self._plan

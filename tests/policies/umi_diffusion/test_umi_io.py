@@ -13,7 +13,7 @@ from hypothesis.extra.numpy import arrays
 from core import geometry as geo
 from core.errors import ConfigError
 from core.values import CameraFrame, Observation
-from policies.umi_diffusion.action import decode_actions, decode_poses, encode_actions
+from policies.umi_diffusion.action import decode_actions, decode_poses, encode_actions, squeezed_widths
 from policies.umi_diffusion.fixtures import fixture_spec
 from policies.umi_diffusion.observation import ObservationHistory, assemble_observation, prepare_image
 
@@ -127,3 +127,24 @@ def test_missing_camera_is_named():
     hist.add(Observation(0.0, np.eye(4), 0.04, {}))
     with pytest.raises(ConfigError, match=r"has no camera 'cam' \(it has \[\]\)"):
         assemble_observation(spec, hist, 0.0, np.eye(4), "cam")
+
+
+@given(st.lists(st.floats(0.0, 0.1), min_size=1, max_size=20), st.floats(0.0, 0.02))
+def test_squeezed_widths_keep_the_open_gripper_open_and_squeeze_what_closes(widths, offset):
+    open_width = 0.085
+    w = np.array(widths)
+    out = squeezed_widths(w, offset, open_width)
+    assert np.all(out >= 0.0) and np.all(out <= w + 1e-12)
+    assert np.all(np.diff(out[np.argsort(w)]) >= -1e-12), "a wider prediction is never commanded narrower"
+    np.testing.assert_allclose(out[w >= open_width], w[w >= open_width])
+    closed = w <= open_width - offset
+    np.testing.assert_allclose(out[closed], np.maximum(w[closed] - offset, 0.0))
+    np.testing.assert_array_equal(squeezed_widths(w, 0.0, open_width), w)
+
+
+def test_decoded_widths_are_squeezed():
+    a = np.zeros((3, 10))
+    a[:, 3], a[:, 7] = 1.0, 1.0  # identity rotations (rot6d rows)
+    a[:, 9] = [0.085, 0.07, 0.06]
+    traj = decode_actions(a, np.eye(4), 0.0, 0.1, width_offset=0.01, open_width=0.085)
+    np.testing.assert_allclose(traj.gripper, [0.085, 0.06, 0.05])

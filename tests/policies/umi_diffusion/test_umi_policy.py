@@ -217,3 +217,29 @@ def test_cli_verbs_convert_and_info(tiny_ckpt, tmp_path, capsys):
     assert args.func(args) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["kind"] == "converted" and doc["summary"]["action"]["horizon"] == 16
+
+
+def test_planned_anchor_composes_onto_the_previous_plan_unless_it_has_drifted(tiny_ckpt):
+    """The 'planned' anchor: the next chunk starts from the previous plan at the observation time
+    (a lagging controller's tracking error is not lost), not from the measured pose; a plan that
+    has drifted further than the limits is dropped for the measured pose."""
+    policy = _policy(tiny_ckpt, anchor="planned", anchor_max_deviation_m=0.03)
+    first, second = _observations(2)
+    policy.reset(0)
+    assert np.array_equal(policy.anchor_pose(first), first.T_task_tcp), "no plan yet: the observed pose"
+    plan = policy.predict(first)
+    planned = plan.sample_transforms(second.t)[0]
+    lagging = planned.copy()
+    lagging[:3, 3] -= [0.02, 0.0, 0.0]  # the controller is 2 cm behind its target
+    obs = Observation(second.t, lagging, second.gripper_width, second.images)
+    np.testing.assert_allclose(policy.anchor_pose(obs), planned)
+    blocked = planned.copy()
+    blocked[:3, 3] -= [0.05, 0.0, 0.0]  # 5 cm: the motion is blocked, re-anchor on what is measured
+    obs = Observation(second.t, blocked, second.gripper_width, second.images)
+    np.testing.assert_array_equal(policy.anchor_pose(obs), blocked)
+    late = Observation(plan.end + 0.5, lagging, second.gripper_width, second.images)  # the plan has ended
+    np.testing.assert_array_equal(policy.anchor_pose(late), lagging)
+    observed = _policy(tiny_ckpt)
+    observed.reset(0)
+    observed.predict(first)
+    np.testing.assert_array_equal(observed.anchor_pose(Observation(second.t, lagging, 0.05, second.images)), lagging)
