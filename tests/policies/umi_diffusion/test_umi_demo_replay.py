@@ -1,0 +1,81 @@
+"""Replaying a demonstration's own action chunks through the policy's I/O reproduces it.
+
+The network is replaced by the demonstration: each prediction returns the action chunk of the
+frame at the observation time, which is exactly what training regresses to. Everything else
+is real: the scripted demonstration collected on the simulated UMI gripper, the observation
+history, action decoding, anchoring, the gripper squeeze, the runtime's trajectory merging and
+the controller. A policy that predicted perfectly could do no better than this.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from core.config import PluginChoice, load_config, resolve
+from core.registry import default_registry
+from core.runtime.episode import Episode, EpisodeSettings
+from core.runtime.run import build_parts
+from core.runtime.safety import SafetyConfig
+from policies.umi_diffusion.collect import collect
+from policies.umi_diffusion.dataset import make_sample, open_dataset
+
+CONFIG = "configs/cup_umi_diffusion.toml"
+SEED = 0
+CHECKPOINT = "policies/umi_diffusion/assets/tiny_random.ckpt"  # its network is not used
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    path = tmp_path_factory.mktemp("demo") / "cup.zarr"
+    collect("configs/cup_umi_gripper.toml", path, episodes=1, image_size=32, seed=SEED, log=lambda _: None)
+    return open_dataset(path)
+
+
+def _replay(ds, **options):
+    cfg = load_config(CONFIG)
+    opts = {"checkpoint": CHECKPOINT, "augmentation": "deterministic", "num_threads": 1} | options
+    cfg = cfg.model_copy(update={"run": cfg.run.model_copy(update={"seed": SEED}),
+                                 "policy": PluginChoice(name="umi_diffusion", options=opts)})  # fmt: skip
+    resolved = resolve(cfg, default_registry(), source=CONFIG)
+    parts = build_parts(resolved, SEED)
+    policy = parts.policy
+    bounds, last = ds.episode_bounds(), len(ds) - 1
+    now = {"t": 0.0}
+    predict = policy.predict
+
+    def timed_predict(obs):
+        now["t"] = obs.t
+        return predict(obs)
+
+    def demonstrated_chunk(batch, generator=None):
+        i = min(int(round(now["t"] * 59.94)), last)
+        return torch.from_numpy(make_sample(ds, policy.spec, i, bounds, images=False)[1])[None]
+
+    policy.predict, policy.model.predict_action = timed_predict, demonstrated_chunk
+    safety = SafetyConfig.model_validate({**parts.embodiment.safety_overrides(), **resolved.config.safety})
+    episode = Episode(parts, EpisodeSettings(seed=SEED, episode_length_s=cfg.run.episode_length_s,
+                                             smoothing_window_s=cfg.run.smoothing_window_s, safety=safety))  # fmt: skip
+    result = episode.run()
+    T_cup, _ = parts.task._poses(episode.model, episode.data)
+    return result, T_cup[:3, 3], parts.task.unmet_conditions(episode.model, episode.data)
+
+
+def test_replayed_demonstration_succeeds_with_the_planned_anchor_and_the_squeeze(demo):
+    result, _, unmet = _replay(demo, anchor="planned", gripper_width_offset_m=0.01)
+    assert result.success, unmet
+
+
+def test_replay_composed_onto_the_measured_pose_loses_the_lag_at_every_replan(demo):
+    """UMI's anchoring on a lagging controller: the approach falls centimetres short and the cup
+    is never picked up."""
+    result, cup, unmet = _replay(demo, gripper_width_offset_m=0.01)
+    assert not result.success
+    grasp = demo.T_task_tcp[int(np.argmax(demo.gripper_width < 0.07)), :3, 3]
+    assert np.linalg.norm(cup[:2] - grasp[:2]) < 0.01, "expected the cup to stay where it stood"
+
+
+def test_replay_without_the_squeeze_does_not_lift_the_cup(demo):
+    result, cup, unmet = _replay(demo, anchor="planned")
+    assert not result.success and "cup not centred on the saucer" in unmet
