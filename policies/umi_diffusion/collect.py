@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import mujoco
@@ -24,6 +25,7 @@ from core.runtime.episode import Episode, EpisodeSettings
 from core.runtime.run import build_parts
 from core.runtime.safety import SafetyConfig
 from policies.umi_diffusion.dataset import write_episodes
+from policies.umi_diffusion.perturb import PerturbedPolicy
 
 UMI_CAMERA_FPS = 59.94
 
@@ -62,14 +64,19 @@ class DemoRecorder:
 
 
 def collect(config: Path, out: Path, episodes: int, image_size: int = 96, fps: float = UMI_CAMERA_FPS,
-            keep_failures: bool = False, seed: int | None = None, log=print) -> dict[str, float]:
-    """Run ``episodes`` episodes of ``config`` and write the kept ones to ``out`` (zarr)."""
+            keep_failures: bool = False, seed: int | None = None, log=print, perturb_m: float = 0.0,
+            perturb_rad: float = 0.0, perturb_time_constant_s: float = 0.5) -> dict[str, float]:  # fmt: skip
+    """Run ``episodes`` episodes of ``config`` and write the kept ones to ``out`` (zarr). With
+    ``perturb_m`` / ``perturb_rad`` the expert's commands get smooth random offsets
+    (:mod:`.perturb`)."""
     resolved = resolve(load_config(config), default_registry(), source=str(config))
     cfg = resolved.config.run
     first_seed = cfg.seed if seed is None else seed
     kept, successes, start = [], 0, time.perf_counter()
     for k in range(episodes):
         parts = build_parts(resolved, first_seed + k)
+        if perturb_m > 0 or perturb_rad > 0:
+            parts = replace(parts, policy=PerturbedPolicy(parts.policy, perturb_m, perturb_rad, perturb_time_constant_s))
         safety = SafetyConfig.model_validate({**parts.embodiment.safety_overrides(), **resolved.config.safety})
         episode = Episode(parts, EpisodeSettings(seed=first_seed + k, episode_length_s=cfg.episode_length_s,
                                                  smoothing_window_s=cfg.smoothing_window_s, safety=safety))
@@ -101,10 +108,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fps", type=float, default=UMI_CAMERA_FPS, help="recording rate [Hz]")
     parser.add_argument("--seed", type=int, help="seed of the first episode (default: the config's)")
     parser.add_argument("--keep-failures", action="store_true", help="also keep episodes that failed")
+    parser.add_argument("--perturb-m", type=float, default=0.0,
+                        help="noise injection: std [m] of a smooth random offset added to the expert's commanded TCP "
+                             "positions (0: none)")
+    parser.add_argument("--perturb-rad", type=float, default=0.0,
+                        help="noise injection: std [rad] of the offset rotation of the commanded TCP (0: none)")
+    parser.add_argument("--perturb-time-constant-s", type=float, default=0.5,
+                        help="correlation time [s] of the noise injection")
 
 
 def run(args: argparse.Namespace) -> int:
-    collect(args.config, args.out, args.episodes, args.image_size, args.fps, args.keep_failures, args.seed)
+    collect(args.config, args.out, args.episodes, args.image_size, args.fps, args.keep_failures, args.seed,
+            perturb_m=args.perturb_m, perturb_rad=args.perturb_rad,
+            perturb_time_constant_s=args.perturb_time_constant_s)  # fmt: skip
     return 0
 
 
