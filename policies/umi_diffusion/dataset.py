@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import torch
 import zarr
 from numcodecs import Blosc
 
@@ -172,3 +173,12 @@ def make_sample(
     act_idx = np.clip(i + spec.action_down_sample_steps * np.arange(spec.action_horizon), s, e - 1)
     actions = encode_actions(ds.T_task_tcp[act_idx], ds.gripper_width[act_idx], T_ref)
     return {k: v.astype(np.float32) for k, v in obs.items()}, actions.astype(np.float32)
+
+
+def sample_batch(
+    ds: UmiDataset, spec: PolicySpec, idx: np.ndarray, bounds: np.ndarray, device: torch.device
+) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+    """Training samples of frames ``idx``: ``({key: (B, H, ...)}, actions (B, horizon, 10))`` on ``device``."""
+    samples = [make_sample(ds, spec, int(i), bounds) for i in idx]
+    obs = {k: torch.from_numpy(np.stack([s[0][k] for s in samples])).to(device) for k in samples[0][0]}
+    return obs, torch.from_numpy(np.stack([s[1] for s in samples])).to(device)

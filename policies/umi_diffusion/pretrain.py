@@ -39,7 +39,7 @@ from torch import nn
 from core.errors import ConfigError
 from policies.umi_diffusion.augment import ImageTransform
 from policies.umi_diffusion.cnn import ConvEncoder
-from policies.umi_diffusion.dataset import UmiDataset, history_frames, make_sample
+from policies.umi_diffusion.dataset import UmiDataset, history_frames, make_sample, sample_batch
 from policies.umi_diffusion.model import UmiDiffusionModel
 from policies.umi_diffusion.observation import prepare_image
 
@@ -93,12 +93,6 @@ def pretrain_targets(ds: UmiDataset, idx: np.ndarray, key_poses: np.ndarray, act
     return np.concatenate([rel.reshape(len(idx), -1), actions[..., :3].reshape(len(idx), -1)], axis=-1)
 
 
-def _image_batch(ds: UmiDataset, model: UmiDiffusionModel, idx: np.ndarray, bounds: np.ndarray, device):
-    samples = [make_sample(ds, model.spec, int(i), bounds) for i in idx]
-    obs = {k: torch.from_numpy(np.stack([s[0][k] for s in samples])).to(device) for k in samples[0][0]}
-    return obs, np.stack([s[1] for s in samples])
-
-
 def pretrain_encoder(
     model: UmiDiffusionModel,
     ds: UmiDataset,
@@ -122,7 +116,7 @@ def pretrain_encoder(
     y = pretrain_targets(ds, probe, key_poses, probe_actions)
     mean, std = y.mean(0), np.maximum(y.std(0), 1e-3)
     with torch.no_grad():
-        dim = model.encode(_image_batch(ds, model, probe[:2], bounds, device)[0]).shape[-1]
+        dim = model.encode(sample_batch(ds, model.spec, probe[:2], bounds, device)[0]).shape[-1]
     head = nn.Sequential(nn.Linear(dim, HEAD_WIDTH), nn.Mish(), nn.Linear(HEAD_WIDTH, HEAD_WIDTH), nn.Mish(),
                          nn.Linear(HEAD_WIDTH, y.shape[-1])).to(device)  # fmt: skip
     params = [*model.obs_encoder.parameters(), *head.parameters()]
@@ -132,8 +126,9 @@ def pretrain_encoder(
     model.train()
     for step in range(steps):
         idx = rng.integers(0, len(ds), batch_size)
-        obs, actions = _image_batch(ds, model, idx, bounds, device)
-        target = torch.as_tensor(pretrain_targets(ds, idx, key_poses, actions), dtype=torch.float32, device=device)
+        obs, actions = sample_batch(ds, model.spec, idx, bounds, device)
+        target = pretrain_targets(ds, idx, key_poses, actions.cpu().numpy())
+        target = torch.as_tensor(target, dtype=torch.float32, device=device)
         target = (target - mean_t) / std_t
         loss = F.mse_loss(head(model.encode(obs)), target)
         opt.zero_grad(set_to_none=True)

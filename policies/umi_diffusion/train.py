@@ -46,7 +46,7 @@ from omegaconf import OmegaConf
 from core.errors import ConfigError
 from policies.umi_diffusion.augment import ImageTransform
 from policies.umi_diffusion.checkpoint_writer import write_umi_checkpoint
-from policies.umi_diffusion.dataset import UmiDataset, make_sample, open_dataset
+from policies.umi_diffusion.dataset import make_sample, open_dataset, sample_batch
 from policies.umi_diffusion.fixtures import SIZES, fixture_cfg
 from policies.umi_diffusion.interpolation import resolve_config
 from policies.umi_diffusion.model import UmiDiffusionModel
@@ -136,13 +136,6 @@ def ema_update(ema: torch.nn.Module, model: torch.nn.Module, step: int) -> float
     return decay
 
 
-def _batch(ds: UmiDataset, spec: PolicySpec, idx: np.ndarray, bounds: np.ndarray, device: torch.device):
-    samples = [make_sample(ds, spec, int(i), bounds) for i in idx]
-    obs = {k: torch.from_numpy(np.stack([s[0][k] for s in samples])).to(device) for k in samples[0][0]}
-    act = torch.from_numpy(np.stack([s[1] for s in samples])).to(device)
-    return obs, act
-
-
 def _save(out, cfg, model: UmiDiffusionModel, ema: UmiDiffusionModel, step: int) -> None:
     pickles = {"global_step": pickle.dumps(step, protocol=2), "epoch": pickle.dumps(0, protocol=2)}
     write_umi_checkpoint(out, cfg, {"model": model.state_dict(), "ema_model": ema.state_dict()}, pickles)
@@ -224,7 +217,7 @@ def train_policy(
     for step in range(steps):
         idx = rng.integers(0, len(ds), batch_size)
         if cached is None:
-            obs, act = _batch(ds, spec, idx, bounds, dev)
+            obs, act = sample_batch(ds, spec, idx, bounds, dev)
             loss = model.compute_loss(obs, act, gen, low_dim_noise=low_dim_noise)
         else:
             cond, act = cached.batch(idx, dev, low_dim_noise, gen)
