@@ -42,10 +42,14 @@ class ObsEncoder(nn.Module):
         self.key_model_map = nn.ModuleDict({k.name: build_encoder(spec.encoder) for k in spec.rgb_keys})
         self.transform = transform
 
-    def image_features(self, key: str, images: torch.Tensor) -> torch.Tensor:
-        """``(N, 3, S, S)`` images of stream ``key`` -> ``(N, D)`` features (after the transform)."""
-        if self.transform is not None:
-            images = self.transform(images)
+    def image_features(
+        self, key: str, images: torch.Tensor, transform: ImageTransform | None = None
+    ) -> torch.Tensor:
+        """``(N, 3, S, S)`` images of stream ``key`` -> ``(N, D)`` features, after ``transform``
+        (default: the encoder's own)."""
+        transform = transform or self.transform
+        if transform is not None:
+            images = transform(images)
         return self.key_model_map[key].pooled(images)
 
     def condition(

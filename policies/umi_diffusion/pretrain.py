@@ -19,9 +19,8 @@ UMI's: features that say where things are. Two stages (``mobilize train-policy
    inference-time ``"deterministic"`` transform (centre crop + resize, no colour jitter);
    :func:`standardise_features` stores the features' mean and standard deviation in a CNN
    encoder, whose output is then unit-variance like the normalised low-dim observations (raw
-   keypoints move by a few hundredths between scenes, and a U-Net fed them ignored the image at
-   the start of an episode); :class:`CachedSamples` serves batches of (global condition, actions) from memory, so each
-   diffusion step costs only the U-Net.
+   keypoints move by a few hundredths between scenes); :class:`CachedSamples` serves batches
+   of (global condition, actions) from memory, so each diffusion step costs only the U-Net.
 
 The checkpoint is a UMI checkpoint like any other (same architecture, same keys); only the
 recipe differs.
@@ -36,6 +35,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from core import geometry as geo
 from core.errors import ConfigError
 from policies.umi_diffusion.augment import ImageTransform
 from policies.umi_diffusion.cnn import ConvEncoder
@@ -88,8 +88,7 @@ def episode_key_poses(ds: UmiDataset) -> np.ndarray:
 def pretrain_targets(ds: UmiDataset, idx: np.ndarray, key_poses: np.ndarray, actions: np.ndarray) -> np.ndarray:
     """``(B, 6 + 3 * horizon)`` targets of frames ``idx``: the key positions in each frame's TCP
     frame [m], then the action chunk's positions ``actions[..., :3]`` (already relative)."""
-    T = ds.T_task_tcp[idx]
-    rel = np.einsum("bji,bkj->bki", T[:, :3, :3], key_poses[idx] - T[:, None, :3, 3])
+    rel = geo.transform_points(geo.invert_transform(ds.T_task_tcp[idx])[:, None], key_poses[idx])
     return np.concatenate([rel.reshape(len(idx), -1), actions[..., :3].reshape(len(idx), -1)], axis=-1)
 
 
@@ -153,7 +152,7 @@ def cached_features(model: UmiDiffusionModel, ds: UmiDataset, device: torch.devi
         for start in range(0, len(ds), CACHE_BATCH):
             stop = min(len(ds), start + CACHE_BATCH)
             images = np.stack([prepare_image(ds.images[j], key.shape[1:]) for j in range(start, stop)])
-            chunks.append(encoder.key_model_map[key.name].pooled(transform(torch.from_numpy(images).to(device))))
+            chunks.append(encoder.image_features(key.name, torch.from_numpy(images).to(device), transform))
         out[key.name] = torch.cat(chunks)
         if log is not None:
             log(f"cached {key.name} features of {len(ds)} frames: {tuple(out[key.name].shape)}")
