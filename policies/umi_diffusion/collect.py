@@ -3,9 +3,14 @@
 Each episode of a run config (normally the ``scripted`` expert on the hand-held ``umi_gripper``,
 as a person would collect UMI data) runs through the real runtime while a step hook records,
 at the UMI camera rate (59.94 fps by default), the wrist-camera image, the true TCP pose in the
-task frame (UMI gets it from SLAM) and the gripper width. Only successful episodes are kept
+task frame (UMI gets it from SLAM) and the gripper width, and by default the demonstrator's
+command at that frame (:mod:`.expert_commands`). Only successful episodes are kept
 (``--keep-failures`` keeps all). The result is written with
 :func:`policies.umi_diffusion.dataset.write_episodes`.
+
+With ``--learner CONFIG`` the policy of that run config drives the robot while the
+demonstrator only commands in the background (DAgger); all episodes are kept, since the
+learner's failures are the states it needs the expert's commands at.
 """
 
 from __future__ import annotations
@@ -23,18 +28,25 @@ from core.config import load_config, resolve
 from core.registry import default_registry
 from core.runtime.episode import Episode, EpisodeSettings
 from core.runtime.run import build_parts
+from core.registry import BuildContext
 from core.runtime.safety import SafetyConfig
 from policies.umi_diffusion.dataset import write_episodes
+from policies.umi_diffusion.expert_commands import CommandRecorder, ShadowedPolicy
 from policies.umi_diffusion.perturb import PerturbedPolicy
 
 UMI_CAMERA_FPS = 59.94
 
 
 class DemoRecorder:
-    """Step hook sampling image, TCP pose and gripper width every ``1 / fps`` s of sim time."""
+    """Step hook sampling image, TCP pose and gripper width every ``1 / fps`` s of sim time, and
+    the expert's command when given its ``commands`` recorder."""
 
-    def __init__(self, episode: Episode, image_size: int, fps: float = UMI_CAMERA_FPS, camera: str = "wrist_camera"):
+    def __init__(self, episode: Episode, image_size: int, fps: float = UMI_CAMERA_FPS, camera: str = "wrist_camera",
+                 commands: CommandRecorder | None = None):  # fmt: skip
         self.period = 1.0 / fps
+        self.commands = commands
+        self.commanded_poses: list[np.ndarray] = []
+        self.commanded_widths: list[float] = []
         self.next_t = 0.0
         self.camera = camera
         self.renderer = mujoco.Renderer(episode.model, image_size, image_size)
@@ -51,13 +63,21 @@ class DemoRecorder:
         self.images.append(self.renderer.render().copy())
         self.poses.append(episode.true_T_task_tcp())
         self.widths.append(episode.actuator.gripper_width())
+        if self.commands is not None:
+            T, w = self.commands.command(t)
+            self.commanded_poses.append(T)
+            self.commanded_widths.append(w)
 
     def episode(self) -> dict[str, np.ndarray]:
-        return {
+        out = {
             "camera0_rgb": np.stack(self.images),
             "T_task_tcp": np.stack(self.poses),
             "gripper_width": np.array(self.widths),
         }
+        if self.commands is not None:
+            out["commanded_T_task_tcp"] = np.stack(self.commanded_poses)
+            out["commanded_gripper_width"] = np.array(self.commanded_widths)
+        return out
 
     def close(self) -> None:
         self.renderer.close()
@@ -65,22 +85,35 @@ class DemoRecorder:
 
 def collect(config: Path, out: Path, episodes: int, image_size: int = 96, fps: float = UMI_CAMERA_FPS,
             keep_failures: bool = False, seed: int | None = None, log=print, perturb_m: float = 0.0,
-            perturb_rad: float = 0.0, perturb_time_constant_s: float = 0.5) -> dict[str, float]:  # fmt: skip
+            perturb_rad: float = 0.0, perturb_time_constant_s: float = 0.5, commands: bool = True,
+            learner: Path | None = None) -> dict[str, float]:  # fmt: skip
     """Run ``episodes`` episodes of ``config`` and write the kept ones to ``out`` (zarr). With
     ``perturb_m`` / ``perturb_rad`` the expert's commands get smooth random offsets
-    (:mod:`.perturb`)."""
+    (:mod:`.perturb`); with ``commands`` the expert's (unperturbed) commands are recorded; with
+    ``learner`` (a run config) its policy drives and the expert only commands in the background
+    (DAgger; needs ``commands``, keeps every episode)."""
     resolved = resolve(load_config(config), default_registry(), source=str(config))
+    learner_run = None if learner is None else resolve(load_config(learner), default_registry(), source=str(learner))
+    if learner_run is not None and not commands:
+        raise SystemExit("--learner records the expert's commands at the learner's states: it cannot run with --no-commands")
+    keep_failures = keep_failures or learner_run is not None
     cfg = resolved.config.run
     first_seed = cfg.seed if seed is None else seed
     kept, successes, start = [], 0, time.perf_counter()
     for k in range(episodes):
         parts = build_parts(resolved, first_seed + k)
+        recorder_of_commands = CommandRecorder(parts.policy) if commands else None
+        driver = recorder_of_commands or parts.policy  # the expert's own, unperturbed commands
         if perturb_m > 0 or perturb_rad > 0:
-            parts = replace(parts, policy=PerturbedPolicy(parts.policy, perturb_m, perturb_rad, perturb_time_constant_s))
+            driver = PerturbedPolicy(driver, perturb_m, perturb_rad, perturb_time_constant_s)
+        if learner_run is not None:
+            context = BuildContext(embodiment=parts.embodiment, task_name=resolved.task.entry.name, seed=first_seed + k)
+            driver = ShadowedPolicy(learner_run.policy.build(context), recorder_of_commands)
+        parts = replace(parts, policy=driver)
         safety = SafetyConfig.model_validate({**parts.embodiment.safety_overrides(), **resolved.config.safety})
         episode = Episode(parts, EpisodeSettings(seed=first_seed + k, episode_length_s=cfg.episode_length_s,
                                                  smoothing_window_s=cfg.smoothing_window_s, safety=safety))
-        recorder = DemoRecorder(episode, image_size, fps)
+        recorder = DemoRecorder(episode, image_size, fps, commands=recorder_of_commands)
         episode.step_hooks.append(recorder)
         try:
             result = episode.run()
@@ -92,6 +125,7 @@ def collect(config: Path, out: Path, episodes: int, image_size: int = 96, fps: f
             kept.append(recorder.episode())
         log(f"episode {k + 1}/{episodes} seed {first_seed + k}: {'success' if result.success else 'failure'}, "
             f"{len(recorder.images)} frames, kept {len(kept)}, {time.perf_counter() - start:.0f} s")
+
     if not kept:
         raise SystemExit("no episode succeeded: nothing to write (use --keep-failures to write them anyway)")
     write_episodes(out, kept)
@@ -115,12 +149,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="noise injection: std [rad] of the offset rotation of the commanded TCP (0: none)")
     parser.add_argument("--perturb-time-constant-s", type=float, default=0.5,
                         help="correlation time [s] of the noise injection")
+    parser.add_argument("--no-commands", dest="commands", action="store_false",
+                        help="record only UMI's arrays, not the demonstrator's commanded poses")
+    parser.add_argument("--learner", type=Path,
+                        help="DAgger: a run config whose policy drives while the demonstrator only commands "
+                             "(e.g. configs/cup_umi_diffusion.toml); keeps every episode")
 
 
 def run(args: argparse.Namespace) -> int:
     collect(args.config, args.out, args.episodes, args.image_size, args.fps, args.keep_failures, args.seed,
             perturb_m=args.perturb_m, perturb_rad=args.perturb_rad,
-            perturb_time_constant_s=args.perturb_time_constant_s)  # fmt: skip
+            perturb_time_constant_s=args.perturb_time_constant_s, commands=args.commands, learner=args.learner)  # fmt: skip
     return 0
 
 

@@ -11,6 +11,13 @@ stored back to back)::
     data/robot0_demo_start_pose   (N, 6)        float32, the episode's first TCP pose (pos, rotvec)
     data/robot0_demo_end_pose     (N, 6)        float32, the episode's last TCP pose
 
+Optional expert commands (``mobilize collect``, :mod:`.expert_commands`; UMI's readers ignore
+them), where the demonstrator commanded the TCP at each frame::
+
+    data/commanded_eef_pos        (N, 3)        float32, commanded TCP position [m], task frame
+    data/commanded_eef_rot_axis_angle (N, 3)    float32, commanded TCP rotation vector [rad]
+    data/commanded_gripper_width  (N, 1)        float32, commanded finger opening [m]
+
 Frames are at UMI's camera rate (59.94 fps; a simulated dataset may use any rate, then the
 checkpoint's ``dt`` is ``down_sample_steps / 59.94`` s by convention and the sim should record
 at 59.94 fps to match). UMI compresses images with JPEG-XL (``imagecodecs``); here every array
@@ -19,8 +26,9 @@ compressor zarr can decode.
 
 A training sample at frame ``i`` of an episode ``[s, e)``: observation frames
 ``i - (H-1-h) * d`` (clamped to ``s``: the first frame repeats, as UMI pads), action frames
-``i + k * d``, ``k = 0..15`` (clamped to ``e - 1``: the last pose repeats), all poses relative to
-frame ``i`` (``*_wrt_start`` relative to ``demo_start_pose``) -- the same functions as at
+``i + k * d``, ``k = 0..15`` (clamped to ``e - 1``: the last pose repeats; the *commanded*
+poses and widths when the dataset has them, else the measured ones), all poses relative to the
+measured pose of frame ``i`` (``*_wrt_start`` relative to ``demo_start_pose``) -- the same functions as at
 inference (:mod:`.action`, core geometry). Latency shifts (UMI's ``latency_steps``) are 0 in
 UMI's own config (``dataset_frequeny: 0``) and are not applied.
 """
@@ -50,6 +58,7 @@ DATA_KEYS = (
     "robot0_demo_start_pose",
     "robot0_demo_end_pose",
 )
+COMMAND_KEYS = ("commanded_eef_pos", "commanded_eef_rot_axis_angle", "commanded_gripper_width")
 #: lossless compressor used for every array (JPEG-XL in UMI; see the module docstring)
 COMPRESSOR = Blosc(cname="zstd", clevel=5, shuffle=Blosc.SHUFFLE)
 
@@ -58,15 +67,21 @@ def write_episodes(
     path: str | os.PathLike,
     episodes: list[dict[str, np.ndarray]],
 ) -> Path:
-    """Write episodes ``{"camera0_rgb" (T,S,S,3) uint8, "T_task_tcp" (T,4,4), "gripper_width" (T,)}``.
+    """Write episodes ``{"camera0_rgb" (T,S,S,3) uint8, "T_task_tcp" (T,4,4), "gripper_width" (T,)}``,
+    with the expert's commands when every episode also has ``"commanded_T_task_tcp" (T,4,4)`` and
+    ``"commanded_gripper_width" (T,)``.
 
     A path ending in ``.zip`` is written as a zarr zip store, anything else as a directory.
     """
     path = Path(path)
+    has_commands = [("commanded_T_task_tcp" in ep) for ep in episodes]
+    if any(has_commands) and not all(has_commands):
+        raise ValueError("either every episode has the expert's commands or none does")
+    commanded = bool(episodes) and all(has_commands)
     store = zarr.ZipStore(str(path), mode="w") if path.suffix == ".zip" else zarr.DirectoryStore(str(path))
     try:
         root = zarr.group(store=store, overwrite=True)
-        cols: dict[str, list[np.ndarray]] = {k: [] for k in DATA_KEYS}
+        cols: dict[str, list[np.ndarray]] = {k: [] for k in (*DATA_KEYS, *(COMMAND_KEYS if commanded else ()))}
         ends = []
         n = 0
         for ep in episodes:
@@ -79,6 +94,11 @@ def write_episodes(
             cols["robot0_gripper_width"].append(np.asarray(ep["gripper_width"]).reshape(-1, 1))
             cols["robot0_demo_start_pose"].append(np.repeat(pose[:1], len(T), axis=0))
             cols["robot0_demo_end_pose"].append(np.repeat(pose[-1:], len(T), axis=0))
+            if commanded:
+                C = np.asarray(ep["commanded_T_task_tcp"], dtype=np.float64)
+                cols["commanded_eef_pos"].append(C[:, :3, 3])
+                cols["commanded_eef_rot_axis_angle"].append(geo.matrix_to_rotvec(C[:, :3, :3]))
+                cols["commanded_gripper_width"].append(np.asarray(ep["commanded_gripper_width"]).reshape(-1, 1))
             n += len(T)
             ends.append(n)
         meta = root.create_group("meta")
@@ -103,6 +123,9 @@ class UmiDataset:
     T_task_tcp: np.ndarray
     gripper_width: np.ndarray
     T_task_start: np.ndarray
+    #: the expert's commands (see the module docstring), ``(N, 4, 4)`` and ``(N,)``, or None
+    commanded_T_task_tcp: np.ndarray | None = None
+    commanded_gripper_width: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.episode_ends[-1]) if len(self.episode_ends) else 0
@@ -140,14 +163,49 @@ def open_dataset(path: str | os.PathLike) -> UmiDataset:
             gripper_width=d["robot0_gripper_width"][:].astype(np.float64).reshape(-1),
             T_task_start=pose(d["robot0_demo_start_pose"][:].astype(np.float64)),
         )
+        present = [k for k in COMMAND_KEYS if k in d]
+        if present and len(present) < len(COMMAND_KEYS):
+            missing = sorted(set(COMMAND_KEYS) - set(present))
+            raise CheckpointError(f"dataset {path} has expert commands but lacks data/{', data/'.join(missing)}")
+        if present:
+            out.commanded_T_task_tcp = geo.make_transform(
+                geo.rotvec_to_matrix(d["commanded_eef_rot_axis_angle"][:].astype(np.float64)),
+                d["commanded_eef_pos"][:].astype(np.float64),
+            )
+            out.commanded_gripper_width = d["commanded_gripper_width"][:].astype(np.float64).reshape(-1)
     finally:
         store.close()
     n = len(out)
     columns = {"camera0_rgb": out.images, "robot0_eef_pos": out.T_task_tcp, "robot0_gripper_width": out.gripper_width}
+    if out.commanded_T_task_tcp is not None:
+        columns.update(commanded_eef_pos=out.commanded_T_task_tcp, commanded_gripper_width=out.commanded_gripper_width)
     for name, arr in columns.items():
         if len(arr) != n:
             raise CheckpointError(f"dataset {path}: data/{name} has {len(arr)} frames, meta/episode_ends says {n}")
     return out
+
+
+def concatenate(datasets: list[UmiDataset]) -> UmiDataset:
+    """One dataset of the episodes of ``datasets``, in order. The expert's commands are kept only
+    when every part has them (else the measured poses serve as actions for all)."""
+    if not datasets:
+        raise ValueError("no datasets to concatenate")
+    if len(datasets) == 1:
+        return datasets[0]
+    sizes = {d.images.shape[1:] for d in datasets}
+    if len(sizes) > 1:
+        raise CheckpointError(f"datasets have different image shapes {sorted(sizes)}; collect them with one --image-size")
+    offsets = np.cumsum([0] + [len(d) for d in datasets[:-1]])
+    commanded = all(d.commanded_T_task_tcp is not None for d in datasets)
+    return UmiDataset(
+        episode_ends=np.concatenate([d.episode_ends + o for d, o in zip(datasets, offsets)]),
+        images=np.concatenate([d.images for d in datasets]),
+        T_task_tcp=np.concatenate([d.T_task_tcp for d in datasets]),
+        gripper_width=np.concatenate([d.gripper_width for d in datasets]),
+        T_task_start=np.concatenate([d.T_task_start for d in datasets]),
+        commanded_T_task_tcp=np.concatenate([d.commanded_T_task_tcp for d in datasets]) if commanded else None,
+        commanded_gripper_width=np.concatenate([d.commanded_gripper_width for d in datasets]) if commanded else None,
+    )
 
 
 def history_frames(key: ObsKey, i: int, bounds: np.ndarray) -> np.ndarray:
@@ -171,7 +229,10 @@ def make_sample(
             continue
         obs[key.name] = low_dim_obs(key, ds.T_task_tcp[idx], ds.gripper_width[idx], T_ref, ds.T_task_start[i])
     act_idx = np.clip(i + spec.action_down_sample_steps * np.arange(spec.action_horizon), s, e - 1)
-    actions = encode_actions(ds.T_task_tcp[act_idx], ds.gripper_width[act_idx], T_ref)
+    if ds.commanded_T_task_tcp is not None:
+        actions = encode_actions(ds.commanded_T_task_tcp[act_idx], ds.commanded_gripper_width[act_idx], T_ref)
+    else:
+        actions = encode_actions(ds.T_task_tcp[act_idx], ds.gripper_width[act_idx], T_ref)
     return {k: v.astype(np.float32) for k, v in obs.items()}, actions.astype(np.float32)
 
 

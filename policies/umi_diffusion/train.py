@@ -35,7 +35,7 @@ import math
 import os
 import pickle
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -46,9 +46,10 @@ from omegaconf import OmegaConf
 from core.errors import ConfigError
 from policies.umi_diffusion.augment import ImageTransform
 from policies.umi_diffusion.checkpoint_writer import write_umi_checkpoint
-from policies.umi_diffusion.dataset import make_sample, open_dataset, sample_batch
+from policies.umi_diffusion.dataset import concatenate, make_sample, open_dataset, sample_batch
 from policies.umi_diffusion.fixtures import SIZES, fixture_cfg
 from policies.umi_diffusion.interpolation import resolve_config
+from policies.umi_diffusion.loader import load_model
 from policies.umi_diffusion.model import UmiDiffusionModel
 from policies.umi_diffusion.pretrain import CachedSamples, cached_features, pretrain_encoder, standardise_features
 from policies.umi_diffusion.spec import PolicySpec
@@ -141,8 +142,20 @@ def _save(out, cfg, model: UmiDiffusionModel, ema: UmiDiffusionModel, step: int)
     write_umi_checkpoint(out, cfg, {"model": model.state_dict(), "ema_model": ema.state_dict()}, pickles)
 
 
+def copy_encoder(model: UmiDiffusionModel, checkpoint: str | os.PathLike, device: torch.device) -> None:
+    """Load ``checkpoint``'s image encoder (its ``model`` weights) into ``model``'s; errors name the mismatch."""
+    donor, _ = load_model(checkpoint, device, "model")
+    try:
+        model.obs_encoder.load_state_dict(donor.obs_encoder.state_dict(), strict=True)
+    except RuntimeError as exc:
+        raise ConfigError(
+            f"the encoder of {checkpoint} does not fit this policy ({exc.__class__.__name__}: {str(exc).splitlines()[0]}); "
+            "use a checkpoint trained with the same --size and image size"
+        ) from exc
+
+
 def train_policy(
-    dataset: str | os.PathLike,
+    dataset: str | os.PathLike | Sequence[str | os.PathLike],
     out: str | os.PathLike,
     *,
     steps: int = 1000,
@@ -158,6 +171,8 @@ def train_policy(
     encoder_pretrain_steps: int = 0,
     encoder_pretrain_batch_size: int = 32,
     low_dim_noise: float = 0.0,
+    use_commands: bool = True,
+    encoder_from: str | os.PathLike | None = None,
     log_every: int = 50,
     log: Callable[[str], None] | None = print,
 ) -> TrainResult:
@@ -168,24 +183,38 @@ def train_policy(
     poses, then frozen, and the diffusion steps train on its cached features (:mod:`.pretrain`);
     0 is UMI's end-to-end recipe. ``low_dim_noise`` adds Gaussian noise of that standard
     deviation (normalised units) to the low-dim observations of every training sample, so the
-    policy does not lean on details of its proprioceptive history that differ at deployment."""
+    policy does not lean on details of its proprioceptive history that differ at deployment.
+
+    ``dataset`` may be several datasets (their episodes are pooled, e.g. demonstrations and
+    DAgger rounds). Their expert commands are the actions when all have them and
+    ``use_commands`` is set (:mod:`.expert_commands`), else the measured poses, as UMI.
+    ``encoder_from`` (a checkpoint of the same size) supplies a pre-trained image encoder: it is
+    copied, frozen and the U-Net trains on its cached features, with no pre-training stage."""
     if low_dim_noise < 0:
         raise ConfigError(f"low_dim_noise must be >= 0, got {low_dim_noise}")
     if save_every is not None and save_every < 1:
         raise ConfigError(f"save_every must be a positive number of steps, got {save_every}")
     if size not in SIZES:
         raise ConfigError(f"size must be one of {', '.join(SIZES)}, got {size!r}")
+    if encoder_from is not None and encoder_pretrain_steps:
+        raise ConfigError("encoder_from copies a pre-trained encoder: set encoder_pretrain_steps to 0 with it")
     t0 = time.perf_counter()
-    ds = open_dataset(dataset)
+    paths = [dataset] if isinstance(dataset, (str, os.PathLike)) else list(dataset)
+    ds = concatenate([open_dataset(p) for p in paths])
+    if not use_commands:
+        ds = replace(ds, commanded_T_task_tcp=None, commanded_gripper_width=None)
+    if log is not None:
+        source = "the expert's commanded poses" if ds.commanded_T_task_tcp is not None else "the measured poses (UMI)"
+        log(f"{len(ds.episode_ends)} episodes, {len(ds)} frames from {len(paths)} dataset(s); actions from {source}")
     image = int(ds.images.shape[1])
     encoder = replace(SIZES[size].encoder, img_size=image)
     if isinstance(encoder, ViTConfig) and image % encoder.patch_size:
         raise ConfigError(f"dataset images are {image} px, not a multiple of the ViT patch ({encoder.patch_size} px)")
     if prediction_type not in PREDICTION_TYPES:
         raise ConfigError(f"prediction_type must be one of {', '.join(PREDICTION_TYPES)}, got {prediction_type!r}")
-    cfg = fixture_cfg(size, image_size=image, dataset_path=str(dataset), prediction_type=prediction_type)
+    cfg = fixture_cfg(size, image_size=image, dataset_path=",".join(map(str, paths)), prediction_type=prediction_type)
     cfg.training.device, cfg.training.seed, cfg.training.max_train_steps = device, seed, steps
-    spec = PolicySpec.from_config(resolve_config(OmegaConf.to_container(cfg, resolve=False)), encoder, source=str(dataset))
+    spec = PolicySpec.from_config(resolve_config(OmegaConf.to_container(cfg, resolve=False)), encoder, source=str(paths[0]))
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     gen = torch.Generator().manual_seed(seed)
@@ -196,9 +225,12 @@ def train_policy(
     fit_normalizer(model, [make_sample(ds, spec, int(i), bounds) for i in fit_idx], rotation_normalizer)
     model.to(dev).train()
     cached = None
-    if encoder_pretrain_steps:
-        pretrain_encoder(model, ds, steps=encoder_pretrain_steps, batch_size=encoder_pretrain_batch_size, rng=rng,
-                         device=dev, log=log)  # fmt: skip
+    if encoder_pretrain_steps or encoder_from is not None:
+        if encoder_from is not None:
+            copy_encoder(model, encoder_from, dev)
+        else:
+            pretrain_encoder(model, ds, steps=encoder_pretrain_steps, batch_size=encoder_pretrain_batch_size, rng=rng,
+                             device=dev, log=log)  # fmt: skip
         model.obs_encoder.requires_grad_(False)
         features = standardise_features(model, cached_features(model, ds, dev, log=log))
         cached = CachedSamples(model, ds, features, log=log)

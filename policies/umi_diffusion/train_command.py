@@ -1,4 +1,4 @@
-"""``mobilize train-policy DATASET OUT.ckpt``: train a diffusion policy, save it in the UMI format."""
+"""``mobilize train-policy DATASET [DATASET ...] OUT.ckpt``: train a diffusion policy, save it in the UMI format."""
 
 from __future__ import annotations
 
@@ -9,7 +9,8 @@ from policies.umi_diffusion.train import LR, PREDICTION_TYPES, ROTATION_NORMALIZ
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("dataset", type=Path, help="UMI-layout zarr dataset (from `mobilize collect`)")
+    parser.add_argument("dataset", type=Path, nargs="+",
+                        help="UMI-layout zarr dataset(s) from `mobilize collect` (several: their episodes are pooled)")
     parser.add_argument("out", type=Path, help="output checkpoint (.ckpt, UMI format)")
     parser.add_argument("--steps", type=int, default=1000, help="optimiser steps")
     parser.add_argument("--batch-size", type=int, default=16)
@@ -26,6 +27,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--low-dim-noise", type=float, default=0.0,
                         help="std of Gaussian noise added to the normalised low-dim observations in training (0: none, "
                              "as UMI)")
+    parser.add_argument("--encoder-from", type=Path,
+                        help="copy the pre-trained image encoder of this checkpoint (same --size), freeze it and train "
+                             "only the U-Net on its cached features (e.g. a DAgger round)")
+    parser.add_argument("--no-commands", dest="use_commands", action="store_false",
+                        help="build the actions from the measured poses (UMI) even where the datasets have the expert's "
+                             "commanded poses")
     parser.add_argument("--device", default="cpu", help="cpu or cuda")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--prediction-type", choices=PREDICTION_TYPES, default="sample",
@@ -42,7 +49,8 @@ def run(args: argparse.Namespace) -> int:
                           rotation_normalizer=args.rotation_normalizer, lr=args.lr,
                           save_every=args.save_every, encoder_pretrain_steps=args.encoder_pretrain_steps,
                           encoder_pretrain_batch_size=args.encoder_pretrain_batch_size,
-                          low_dim_noise=args.low_dim_noise)  # fmt: skip
+                          low_dim_noise=args.low_dim_noise, use_commands=args.use_commands,
+                          encoder_from=args.encoder_from)  # fmt: skip
     print(f"wrote {result.checkpoint} after {result.steps} steps in {result.seconds:.1f} s; "
           f"final loss {result.losses[-1]:.4f}")
     return 0

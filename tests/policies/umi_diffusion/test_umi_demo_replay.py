@@ -5,9 +5,15 @@ frame at the observation time, which is exactly what training regresses to. Ever
 is real: the scripted demonstration collected on the simulated UMI gripper, the observation
 history, action decoding, anchoring, the gripper squeeze, the runtime's trajectory merging and
 the controller. A policy that predicted perfectly could do no better than this.
+
+Chunks built from the *measured* poses (UMI's actions) need the planned anchor and the squeeze;
+chunks built from the expert's *commanded* poses (recorded by ``collect``) succeed as UMI runs
+them, composed onto the observed pose with the widths as they are.
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -31,6 +37,12 @@ def demo(tmp_path_factory):
     path = tmp_path_factory.mktemp("demo") / "cup.zarr"
     collect("configs/cup_umi_gripper.toml", path, episodes=1, image_size=32, seed=SEED, log=lambda _: None)
     return open_dataset(path)
+
+
+@pytest.fixture(scope="module")
+def measured(demo):
+    """The same demonstration without the expert's commands: actions from the measured poses."""
+    return replace(demo, commanded_T_task_tcp=None, commanded_gripper_width=None)
 
 
 def _replay(ds, **options):
@@ -62,20 +74,26 @@ def _replay(ds, **options):
     return result, T_cup[:3, 3], parts.task.unmet_conditions(episode.model, episode.data)
 
 
-def test_replayed_demonstration_succeeds_with_the_planned_anchor_and_the_squeeze(demo):
-    result, _, unmet = _replay(demo, anchor="planned", gripper_width_offset_m=0.01)
+def test_commanded_chunks_succeed_as_umi_runs_them(demo):
+    assert demo.commanded_T_task_tcp is not None
+    result, _, unmet = _replay(demo, anchor="observed", gripper_width_offset_m=0.0)
     assert result.success, unmet
 
 
-def test_replay_composed_onto_the_measured_pose_loses_the_lag_at_every_replan(demo):
+def test_measured_chunks_succeed_with_the_planned_anchor_and_the_squeeze(measured):
+    result, _, unmet = _replay(measured, anchor="planned", gripper_width_offset_m=0.01)
+    assert result.success, unmet
+
+
+def test_measured_chunks_composed_onto_the_measured_pose_lose_the_lag_at_every_replan(measured):
     """UMI's anchoring on a lagging controller: the approach falls centimetres short and the cup
     is never picked up."""
-    result, cup, unmet = _replay(demo, gripper_width_offset_m=0.01)
+    result, cup, unmet = _replay(measured, anchor="observed", gripper_width_offset_m=0.01)
     assert not result.success
-    grasp = demo.T_task_tcp[int(np.argmax(demo.gripper_width < 0.07)), :3, 3]
+    grasp = measured.T_task_tcp[int(np.argmax(measured.gripper_width < 0.07)), :3, 3]
     assert np.linalg.norm(cup[:2] - grasp[:2]) < 0.01, "expected the cup to stay where it stood"
 
 
-def test_replay_without_the_squeeze_does_not_lift_the_cup(demo):
-    result, cup, unmet = _replay(demo, anchor="planned")
+def test_measured_chunks_without_the_squeeze_do_not_lift_the_cup(measured):
+    result, cup, unmet = _replay(measured, anchor="planned", gripper_width_offset_m=0.0)
     assert not result.success and "cup not centred on the saucer" in unmet

@@ -1,0 +1,122 @@
+"""The expert's commanded poses: recorded by ``collect``, stored beside UMI's arrays, used as actions."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import zarr
+
+from core import geometry as geo
+from core.errors import CheckpointError, ConfigError
+from core.interfaces.policy import ObservationSpec, TrajectoryPolicy
+from core.trajectory import Trajectory
+from core.values import Observation
+from policies.umi_diffusion.action import decode_poses
+from policies.umi_diffusion.dataset import COMMAND_KEYS, concatenate, make_sample, open_dataset, write_episodes
+from policies.umi_diffusion.expert_commands import CommandRecorder, ShadowedPolicy
+from policies.umi_diffusion.fixtures import fixture_spec
+from policies.umi_diffusion.train import train_policy
+
+FPS = 59.94
+
+
+def _episode(n=40, offset=0.0, commanded=True):
+    t = np.arange(n) / FPS
+    p = np.stack([0.3 + 0.2 * t, 0.05 * np.sin(3 * t), 0.2 - 0.1 * t], -1) + offset
+    R = geo.rotvec_to_matrix(np.stack([0.2 * t, 0.4 * t, 0 * t], -1))
+    ep = {"camera0_rgb": np.full((n, 32, 32, 3), 90, np.uint8), "T_task_tcp": geo.make_transform(R, p),
+          "gripper_width": 0.08 - 0.04 * t}  # fmt: skip
+    if commanded:  # the command leads the measured pose by 2 cm in x and squeezes 1 cm tighter
+        ep["commanded_T_task_tcp"] = geo.make_transform(R, p + [0.02, 0.0, 0.0])
+        ep["commanded_gripper_width"] = ep["gripper_width"] - 0.01
+    return ep
+
+
+def test_commands_round_trip_and_become_the_actions(tmp_path):
+    path = write_episodes(tmp_path / "cmd.zarr", [_episode(), _episode(offset=0.1)])
+    root = zarr.open_group(str(path), mode="r")
+    assert set(COMMAND_KEYS) <= set(root["data"].array_keys())
+    assert root["data/commanded_eef_pos"].shape == (80, 3) and root["data/commanded_gripper_width"].shape == (80, 1)
+    ds = open_dataset(path)
+    np.testing.assert_allclose(ds.commanded_T_task_tcp[40:], _episode(offset=0.1)["commanded_T_task_tcp"], atol=1e-6)
+    spec, bounds = fixture_spec(), ds.episode_bounds()
+    i = 50
+    _, actions = make_sample(ds, spec, i, bounds, images=False)
+    T, widths = decode_poses(actions.astype(np.float64), ds.T_task_tcp[i])
+    idx = np.clip(i + spec.action_down_sample_steps * np.arange(spec.action_horizon), 40, 79)
+    np.testing.assert_allclose(T[:, :3, 3], ds.commanded_T_task_tcp[idx, :3, 3], atol=1e-5)
+    np.testing.assert_allclose(widths, ds.gripper_width[idx] - 0.01, atol=1e-6)
+    # without them (UMI's actions) the chunk starts at the measured pose
+    _, umi = make_sample(replace(ds, commanded_T_task_tcp=None, commanded_gripper_width=None), spec, i, bounds, images=False)
+    T_umi, _ = decode_poses(umi.astype(np.float64), ds.T_task_tcp[i])
+    np.testing.assert_allclose(T_umi[0], ds.T_task_tcp[i], atol=1e-5)
+
+
+def test_half_labelled_data_is_refused(tmp_path):
+    with pytest.raises(ValueError, match="every episode"):
+        write_episodes(tmp_path / "mixed.zarr", [_episode(), _episode(commanded=False)])
+    path = write_episodes(tmp_path / "cmd.zarr", [_episode()])
+    root = zarr.open_group(str(path), mode="r+")
+    del root["data/commanded_gripper_width"]
+    with pytest.raises(CheckpointError, match="lacks data/commanded_gripper_width"):
+        open_dataset(path)
+
+
+def test_concatenation_offsets_episodes_and_drops_commands_unless_all_have_them(tmp_path):
+    a = open_dataset(write_episodes(tmp_path / "a.zarr", [_episode(), _episode(n=30)]))
+    b = open_dataset(write_episodes(tmp_path / "b.zarr", [_episode(n=20, offset=0.1)]))
+    c = open_dataset(write_episodes(tmp_path / "c.zarr", [_episode(n=10, commanded=False)]))
+    ab = concatenate([a, b])
+    assert list(ab.episode_ends) == [40, 70, 90] and len(ab) == 90
+    np.testing.assert_allclose(ab.T_task_tcp[70:], b.T_task_tcp)
+    np.testing.assert_allclose(ab.commanded_T_task_tcp[70:], b.commanded_T_task_tcp)
+    assert list(ab.episode_bounds()[75]) == [70, 90]
+    abc = concatenate([a, b, c])
+    assert abc.commanded_T_task_tcp is None and list(abc.episode_ends) == [40, 70, 90, 100]
+
+
+class _Expert(TrajectoryPolicy):
+    observation_spec = ObservationSpec(privileged=True)
+
+    def __init__(self):
+        self.calls = 0
+
+    def predict(self, obs):
+        self.calls += 1
+        times = obs.t + np.array([0.0, 1.0])
+        return Trajectory(times, np.array([[0.0, 0, 0], [1.0, 0, 0]]), np.tile([1.0, 0, 0, 0], (2, 1)), np.array([0.08, 0.0]))
+
+
+class _Learner(TrajectoryPolicy):
+    observation_spec = ObservationSpec(cameras={"wrist_camera": (32, 32)})
+
+    def predict(self, obs):
+        return Trajectory.hold(obs.t, np.eye(4), 0.05)
+
+
+def test_command_recorder_samples_the_last_trajectory_and_the_shadow_returns_the_learners():
+    expert = CommandRecorder(_Expert())
+    with pytest.raises(RuntimeError, match="after the first prediction"):
+        expert.command(0.0)
+    shadow = ShadowedPolicy(_Learner(), expert)
+    assert shadow.observation_spec == ObservationSpec(cameras={"wrist_camera": (32, 32)}, privileged=True)
+    traj = shadow.predict(Observation(2.0, np.eye(4), 0.05))
+    assert expert.inner.calls == 1 and np.allclose(traj.gripper, 0.05)
+    T, w = expert.command(2.25)
+    np.testing.assert_allclose(T[:3, 3], [0.25, 0, 0])
+    assert w == pytest.approx(0.06)
+    T, w = expert.command(5.0)  # past its end: the last command holds
+    np.testing.assert_allclose(T[:3, 3], [1.0, 0, 0])
+    assert w == pytest.approx(0.0)
+
+
+def test_encoder_from_needs_no_pretraining_and_a_fitting_checkpoint(tmp_path):
+    data = write_episodes(tmp_path / "d.zarr", [_episode(), _episode(offset=0.05)])
+    with pytest.raises(ConfigError, match="encoder_pretrain_steps to 0"):
+        train_policy(data, tmp_path / "x.ckpt", steps=1, encoder_from="policies/umi_diffusion/assets/cup_small.ckpt",
+                     encoder_pretrain_steps=5, log=None)  # fmt: skip
+    with pytest.raises(ConfigError, match="does not fit this policy"):
+        train_policy(data, tmp_path / "x.ckpt", steps=1, size="tiny",
+                     encoder_from="policies/umi_diffusion/assets/cup_small.ckpt", log=None)  # fmt: skip
