@@ -25,10 +25,9 @@ import mujoco
 import numpy as np
 
 from core.config import load_config, resolve
-from core.registry import default_registry
+from core.registry import BuildContext, default_registry
 from core.runtime.episode import Episode, EpisodeSettings
 from core.runtime.run import build_parts
-from core.registry import BuildContext
 from core.runtime.safety import SafetyConfig
 from policies.umi_diffusion.dataset import write_episodes
 from policies.umi_diffusion.expert_commands import CommandRecorder, ShadowedPolicy
