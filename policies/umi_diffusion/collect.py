@@ -85,12 +85,13 @@ class DemoRecorder:
 def collect(config: Path, out: Path, episodes: int, image_size: int = 96, fps: float = UMI_CAMERA_FPS,
             keep_failures: bool = False, seed: int | None = None, log=print, perturb_m: float = 0.0,
             perturb_rad: float = 0.0, perturb_time_constant_s: float = 0.5, commands: bool = True,
-            learner: Path | None = None) -> dict[str, float]:  # fmt: skip
+            learner: Path | None = None, takeover_m: float = 0.03, takeover_rad: float = 0.3) -> dict[str, float]:  # fmt: skip
     """Run ``episodes`` episodes of ``config`` and write the kept ones to ``out`` (zarr). With
     ``perturb_m`` / ``perturb_rad`` the expert's commands get smooth random offsets
     (:mod:`.perturb`); with ``commands`` the expert's (unperturbed) commands are recorded; with
-    ``learner`` (a run config) its policy drives and the expert only commands in the background
-    (DAgger; needs ``commands``, keeps every episode)."""
+    ``learner`` (a run config) its policy drives and the expert commands in the background,
+    taking over beyond ``takeover_m`` / ``takeover_rad`` (DAgger, :mod:`.expert_commands`;
+    needs ``commands``, keeps every episode)."""
     resolved = resolve(load_config(config), default_registry(), source=str(config))
     learner_run = None if learner is None else resolve(load_config(learner), default_registry(), source=str(learner))
     if learner_run is not None and not commands:
@@ -107,7 +108,7 @@ def collect(config: Path, out: Path, episodes: int, image_size: int = 96, fps: f
             driver = PerturbedPolicy(driver, perturb_m, perturb_rad, perturb_time_constant_s)
         if learner_run is not None:
             context = BuildContext(embodiment=parts.embodiment, task_name=resolved.task.entry.name, seed=first_seed + k)
-            driver = ShadowedPolicy(learner_run.policy.build(context), recorder_of_commands)
+            driver = ShadowedPolicy(learner_run.policy.build(context), recorder_of_commands, takeover_m, takeover_rad)
         parts = replace(parts, policy=driver)
         safety = SafetyConfig.model_validate({**parts.embodiment.safety_overrides(), **resolved.config.safety})
         episode = Episode(parts, EpisodeSettings(seed=first_seed + k, episode_length_s=cfg.episode_length_s,
@@ -122,7 +123,8 @@ def collect(config: Path, out: Path, episodes: int, image_size: int = 96, fps: f
         successes += result.success
         if result.success or keep_failures:
             kept.append(recorder.episode())
-        log(f"episode {k + 1}/{episodes} seed {first_seed + k}: {'success' if result.success else 'failure'}, "
+        share = f", expert drove {driver.expert_share:.0%}" if isinstance(driver, ShadowedPolicy) else ""
+        log(f"episode {k + 1}/{episodes} seed {first_seed + k}: {'success' if result.success else 'failure'}{share}, "
             f"{len(recorder.images)} frames, kept {len(kept)}, {time.perf_counter() - start:.0f} s")
 
     if not kept:
@@ -153,12 +155,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--learner", type=Path,
                         help="DAgger: a run config whose policy drives while the demonstrator only commands "
                              "(e.g. configs/cup_umi_diffusion.toml); keeps every episode")
+    parser.add_argument("--takeover-m", type=float, default=0.03,
+                        help="DAgger: the expert drives while the learner is farther than this from its command [m]")
+    parser.add_argument("--takeover-rad", type=float, default=0.3,
+                        help="DAgger: ... or turned farther than this [rad]")
 
 
 def run(args: argparse.Namespace) -> int:
     collect(args.config, args.out, args.episodes, args.image_size, args.fps, args.keep_failures, args.seed,
             perturb_m=args.perturb_m, perturb_rad=args.perturb_rad,
-            perturb_time_constant_s=args.perturb_time_constant_s, commands=args.commands, learner=args.learner)  # fmt: skip
+            perturb_time_constant_s=args.perturb_time_constant_s, commands=args.commands, learner=args.learner,
+            takeover_m=args.takeover_m, takeover_rad=args.takeover_rad)  # fmt: skip
     return 0
 
 

@@ -18,6 +18,7 @@ def test_collect_train_and_run(tmp_path):
     assert root["data/camera0_rgb"].shape == (42, 32, 32, 3)
     assert root["data/camera0_rgb"][:].std() > 1.0  # real renders
     np.testing.assert_allclose(root["data/robot0_gripper_width"][0], [0.08], atol=0.01)
+    assert root["data/commanded_eef_pos"].shape == (42, 3)  # the expert's commands, by default
 
     ckpt = tmp_path / "policy.ckpt"
     assert main(["train-policy", str(data), str(ckpt), "--steps", "2", "--batch-size", "4"]) == 0
@@ -33,3 +34,10 @@ def test_collect_train_and_run(tmp_path):
     )
     assert main(["run", str(run), "--output", str(tmp_path / "out")]) == 0
     assert (tmp_path / "out" / "episode_000.mcap").is_file()
+
+    # DAgger: the trained policy drives, the expert's commands are recorded beside its states
+    dagger = tmp_path / "dagger.zarr"
+    assert main(["collect", str(config), str(dagger), "--episodes", "1", "--fps", "20", "--image-size", "32",
+                 "--learner", str(run)]) == 0  # fmt: skip
+    root = zarr.open(str(dagger), mode="r")
+    assert root["data/commanded_eef_pos"].shape == (21, 3)

@@ -82,11 +82,13 @@ class _Expert(TrajectoryPolicy):
 
     def __init__(self):
         self.calls = 0
+        self.x = 0.0  # where its next trajectory starts [m]
 
     def predict(self, obs):
         self.calls += 1
         times = obs.t + np.array([0.0, 1.0])
-        return Trajectory(times, np.array([[0.0, 0, 0], [1.0, 0, 0]]), np.tile([1.0, 0, 0, 0], (2, 1)), np.array([0.08, 0.0]))
+        positions = np.array([[self.x, 0, 0], [self.x + 1.0, 0, 0]])
+        return Trajectory(times, positions, np.tile([1.0, 0, 0, 0], (2, 1)), np.array([0.08, 0.0]))
 
 
 class _Learner(TrajectoryPolicy):
@@ -110,6 +112,25 @@ def test_command_recorder_samples_the_last_trajectory_and_the_shadow_returns_the
     T, w = expert.command(5.0)  # past its end: the last command holds
     np.testing.assert_allclose(T[:3, 3], [1.0, 0, 0])
     assert w == pytest.approx(0.0)
+
+
+def test_the_expert_takes_over_while_the_learner_strays_and_hands_back_with_hysteresis():
+    expert = CommandRecorder(_Expert())
+    shadow = ShadowedPolicy(_Learner(), expert, takeover_m=0.03, takeover_rad=0.3)
+    drivers = []
+    for k, x in enumerate([0.0, 0.05, 0.02, 0.01, 0.0]):  # the expert's command this far from the learner
+        expert.inner.x = x
+        traj = shadow.predict(Observation(0.2 * k, np.eye(4), 0.05))
+        drivers.append("expert" if traj.gripper[0] == pytest.approx(0.08) else "learner")
+    assert drivers == ["learner", "expert", "expert", "learner", "learner"]
+    assert shadow.expert_share == pytest.approx(2 / 5)
+    expert.inner.x = 0.0
+    turned = geo.make_transform(geo.rotvec_to_matrix(np.array([0.0, 0.0, 0.4])), np.zeros(3))
+    assert shadow.predict(Observation(2.0, turned, 0.05)).gripper[0] == pytest.approx(0.08)  # 0.4 rad off
+    shadow.reset(0)
+    assert shadow.expert_share == 0.0 and not shadow.expert_driving
+    with pytest.raises(ConfigError, match="takeover"):
+        ShadowedPolicy(_Learner(), expert, takeover_m=0.0)
 
 
 def test_encoder_from_needs_no_pretraining_and_a_fitting_checkpoint(tmp_path):
