@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import torch
+
 from policies.umi_diffusion.train import LR, PREDICTION_TYPES, ROTATION_NORMALIZERS, train_policy
 
 
@@ -34,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="build the actions from the measured poses (UMI) even where the datasets have the expert's "
                              "commanded poses")
     parser.add_argument("--device", default="cpu", help="cpu or cuda")
+    parser.add_argument("--num-threads", type=int,
+                        help="CPU threads for torch (default: torch's; use 1 beside other busy processes, where "
+                             "more threads wait on each other)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--prediction-type", choices=PREDICTION_TYPES, default="sample",
                         help="denoiser target: sample (the clean action chunk; learns at CPU budgets) or "
@@ -44,6 +49,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.num_threads is not None:
+        if args.num_threads < 1:
+            raise SystemExit(f"--num-threads must be >= 1, got {args.num_threads}")
+        torch.set_num_threads(args.num_threads)
     result = train_policy(args.dataset, args.out, steps=args.steps, batch_size=args.batch_size, size=args.size,
                           device=args.device, seed=args.seed, prediction_type=args.prediction_type,
                           rotation_normalizer=args.rotation_normalizer, lr=args.lr,
