@@ -10,7 +10,10 @@ UMI's: features that say where things are. Two stages (``mobilize train-policy
 
 1. :func:`pretrain_encoder` -- the policy's observation encoder (its image encoder, with the
    training image transform, plus the low-dim observations) and a two-layer MLP head regress,
-   for every frame, **targets read from the demonstration itself**: the TCP positions of the
+   for every frame (images through the training transform, or with ``augmentation =
+   "deterministic"`` the inference one: a random crop shifts what the wrist camera sees by a few
+   pixels, centimetres at the table, and the targets do not move with it),
+   **targets read from the demonstration itself**: the TCP positions of the
    episode's key poses (:func:`key_frames`: where the gripper first closes, where it next
    opens) and the action chunk's positions, all expressed in the frame's TCP frame and
    standardised per dimension. No simulator state is used, so any UMI-layout dataset works.
@@ -28,6 +31,7 @@ recipe differs.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -37,7 +41,7 @@ from torch import nn
 
 from core import geometry as geo
 from core.errors import ConfigError
-from policies.umi_diffusion.augment import ImageTransform
+from policies.umi_diffusion.augment import MODES, ImageTransform
 from policies.umi_diffusion.cnn import ConvEncoder
 from policies.umi_diffusion.dataset import UmiDataset, history_frames, make_sample, sample_batch
 from policies.umi_diffusion.model import UmiDiffusionModel
@@ -103,11 +107,18 @@ def pretrain_encoder(
     lr: float = PRETRAIN_LR,
     log: Callable[[str], None] | None = print,
     log_every: int = 50,
+    augmentation: str = "umi",
 ) -> list[float]:
-    """Stage 1 (see the module docstring): trains ``model.obs_encoder`` in place; returns the losses
-    (MSE of the standardised targets; 1.0 is predicting the mean)."""
+    """Stage 1 (see the module docstring): trains ``model.obs_encoder`` in place, with the images
+    through ``augmentation`` (:data:`~.augment.MODES`); returns the losses (MSE of the
+    standardised targets; 1.0 is predicting the mean)."""
     if steps < 1:
         raise ConfigError(f"encoder pre-training needs at least one step, got {steps}")
+    if augmentation not in MODES:
+        raise ConfigError(f"pre-training augmentation must be one of {', '.join(MODES)}, got {augmentation!r}")
+    training_transform = model.obs_encoder.transform
+    if augmentation == "deterministic":
+        model.obs_encoder.transform = ImageTransform(model.spec.augment, "deterministic")
     bounds = ds.episode_bounds()
     key_poses = episode_key_poses(ds)
     probe = rng.choice(len(ds), size=min(len(ds), 2048), replace=False)
@@ -120,6 +131,8 @@ def pretrain_encoder(
                          nn.Linear(HEAD_WIDTH, y.shape[-1])).to(device)  # fmt: skip
     params = [*model.obs_encoder.parameters(), *head.parameters()]
     opt = torch.optim.Adam(params, lr=lr)
+    # cosine decay to zero: at a constant rate the loss plateaus noisily after a few hundred steps
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda k: 0.5 * (1.0 + math.cos(math.pi * k / steps)))
     mean_t, std_t = (torch.as_tensor(v, dtype=torch.float32, device=device) for v in (mean, std))
     losses = []
     model.train()
@@ -133,9 +146,11 @@ def pretrain_encoder(
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
+        sched.step()
         losses.append(float(loss.detach()))
         if log is not None and (step % log_every == 0 or step == steps - 1):
             log(f"encoder pre-training step {step:6d}  loss {losses[-1]:.4f} (1.0 = the mean)")
+    model.obs_encoder.transform = training_transform
     return losses
 
 

@@ -170,6 +170,7 @@ def train_policy(
     save_every: int | None = None,
     encoder_pretrain_steps: int = 0,
     encoder_pretrain_batch_size: int = 32,
+    encoder_pretrain_augmentation: str = "umi",
     low_dim_noise: float = 0.0,
     use_commands: bool = True,
     encoder_from: str | os.PathLike | None = None,
@@ -230,7 +231,7 @@ def train_policy(
             copy_encoder(model, encoder_from, dev)
         else:
             pretrain_encoder(model, ds, steps=encoder_pretrain_steps, batch_size=encoder_pretrain_batch_size, rng=rng,
-                             device=dev, log=log)  # fmt: skip
+                             device=dev, log=log, augmentation=encoder_pretrain_augmentation)  # fmt: skip
         model.obs_encoder.requires_grad_(False)
         features = standardise_features(model, cached_features(model, ds, dev, log=log))
         cached = CachedSamples(model, ds, features, log=log)

@@ -26,6 +26,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "freeze it and train the U-Net on its cached features (0: UMI's end-to-end training)")
     parser.add_argument("--encoder-pretrain-batch-size", type=int, default=32,
                         help="batch size of the pre-training stage (images are encoded at every step)")
+    parser.add_argument("--encoder-pretrain-augmentation", choices=("umi", "deterministic"), default="umi",
+                        help="images of the pre-training stage: UMI's training transform (random crop, colour jitter) "
+                             "or the inference one (centre crop: what the camera sees stays where it is)")
     parser.add_argument("--low-dim-noise", type=float, default=0.0,
                         help="std of Gaussian noise added to the normalised low-dim observations in training (0: none, "
                              "as UMI)")
@@ -58,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
                           rotation_normalizer=args.rotation_normalizer, lr=args.lr,
                           save_every=args.save_every, encoder_pretrain_steps=args.encoder_pretrain_steps,
                           encoder_pretrain_batch_size=args.encoder_pretrain_batch_size,
+                          encoder_pretrain_augmentation=args.encoder_pretrain_augmentation,
                           low_dim_noise=args.low_dim_noise, use_commands=args.use_commands,
                           encoder_from=args.encoder_from)  # fmt: skip
     print(f"wrote {result.checkpoint} after {result.steps} steps in {result.seconds:.1f} s; "

@@ -127,6 +127,27 @@ def test_pretraining_fits_the_key_poses(dataset):
         pretrain_encoder(model, ds, steps=0, batch_size=4, rng=np.random.default_rng(0), device=torch.device("cpu"))
 
 
+def test_deterministic_pretraining_sees_centre_crops_and_restores_the_training_transform(dataset):
+    _, ds = dataset
+    model = _model(ds)
+    training = model.obs_encoder.transform
+    seen = []
+    forward = model.obs_encoder.forward
+
+    def spy(*args, **kwargs):
+        seen.append(model.obs_encoder.transform.mode if model.obs_encoder.transform else None)
+        return forward(*args, **kwargs)
+
+    model.obs_encoder.forward = spy
+    pretrain_encoder(model, ds, steps=2, batch_size=4, rng=np.random.default_rng(0), device=torch.device("cpu"),
+                     log=None, augmentation="deterministic")  # fmt: skip
+    assert seen and set(seen) == {"deterministic"}
+    assert model.obs_encoder.transform is training
+    with pytest.raises(ConfigError, match="augmentation must be one of"):
+        pretrain_encoder(model, ds, steps=1, batch_size=4, rng=np.random.default_rng(0), device=torch.device("cpu"),
+                         augmentation="flip")  # fmt: skip
+
+
 def test_training_on_a_frozen_encoder_keeps_it_and_writes_a_runnable_checkpoint(dataset, tmp_path):
     path, ds = dataset
     out = tmp_path / "pretrained.ckpt"
