@@ -171,6 +171,8 @@ def train_policy(
     encoder_pretrain_steps: int = 0,
     encoder_pretrain_batch_size: int = 32,
     encoder_pretrain_augmentation: str = "umi",
+    image_obs_horizon: int = 2,
+    low_dim_obs_horizon: int = 2,
     low_dim_noise: float = 0.0,
     use_commands: bool = True,
     encoder_from: str | os.PathLike | None = None,
@@ -213,7 +215,10 @@ def train_policy(
         raise ConfigError(f"dataset images are {image} px, not a multiple of the ViT patch ({encoder.patch_size} px)")
     if prediction_type not in PREDICTION_TYPES:
         raise ConfigError(f"prediction_type must be one of {', '.join(PREDICTION_TYPES)}, got {prediction_type!r}")
-    cfg = fixture_cfg(size, image_size=image, dataset_path=",".join(map(str, paths)), prediction_type=prediction_type)
+    if image_obs_horizon < 1 or low_dim_obs_horizon < 1:
+        raise ConfigError(f"observation horizons must be >= 1, got {image_obs_horizon} (image), {low_dim_obs_horizon} (low-dim)")
+    cfg = fixture_cfg(size, image_size=image, dataset_path=",".join(map(str, paths)), prediction_type=prediction_type,
+                      img_obs_horizon=image_obs_horizon, low_dim_obs_horizon=low_dim_obs_horizon)  # fmt: skip
     cfg.training.device, cfg.training.seed, cfg.training.max_train_steps = device, seed, steps
     spec = PolicySpec.from_config(resolve_config(OmegaConf.to_container(cfg, resolve=False)), encoder, source=str(paths[0]))
     torch.manual_seed(seed)

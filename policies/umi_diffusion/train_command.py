@@ -7,6 +7,7 @@ from pathlib import Path
 
 import torch
 
+from policies.umi_diffusion.fixtures import SIZES
 from policies.umi_diffusion.train import LR, PREDICTION_TYPES, ROTATION_NORMALIZERS, train_policy
 
 
@@ -18,9 +19,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch-size", type=int, default=16)
     parser.add_argument("--save-every", type=int, help="also write the checkpoint every N steps")
     parser.add_argument("--lr", type=float, default=LR, help=f"peak learning rate (UMI: {LR:g})")
-    parser.add_argument("--size", choices=("tiny", "small", "umi"), default="small",
+    parser.add_argument("--size", choices=tuple(SIZES), default="small",
                         help="tiny: test-sized; small: a spatial-softmax CNN + a 16/32/64 U-Net that trains on a CPU; "
-                             "umi: ViT-B/16 and UMI's U-Net")
+                             "medium: the same CNN + a 64/128/256 U-Net; umi: ViT-B/16 and UMI's U-Net")
     parser.add_argument("--encoder-pretrain-steps", type=int, default=0,
                         help="first pre-train the image encoder this many steps on the demonstrations' key poses, then "
                              "freeze it and train the U-Net on its cached features (0: UMI's end-to-end training)")
@@ -29,6 +30,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--encoder-pretrain-augmentation", choices=("umi", "deterministic"), default="umi",
                         help="images of the pre-training stage: UMI's training transform (random crop, colour jitter) "
                              "or the inference one (centre crop: what the camera sees stays where it is)")
+    parser.add_argument("--image-obs-horizon", type=int, default=2, help="camera frames per observation (UMI: 2)")
+    parser.add_argument("--low-dim-obs-horizon", type=int, default=2,
+                        help="poses and widths per observation (UMI: 2; 1 leaves out the motion history, so the "
+                             "policy cannot just continue the motion it sees)")
     parser.add_argument("--low-dim-noise", type=float, default=0.0,
                         help="std of Gaussian noise added to the normalised low-dim observations in training (0: none, "
                              "as UMI)")
@@ -62,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
                           save_every=args.save_every, encoder_pretrain_steps=args.encoder_pretrain_steps,
                           encoder_pretrain_batch_size=args.encoder_pretrain_batch_size,
                           encoder_pretrain_augmentation=args.encoder_pretrain_augmentation,
+                          image_obs_horizon=args.image_obs_horizon, low_dim_obs_horizon=args.low_dim_obs_horizon,
                           low_dim_noise=args.low_dim_noise, use_commands=args.use_commands,
                           encoder_from=args.encoder_from)  # fmt: skip
     print(f"wrote {result.checkpoint} after {result.steps} steps in {result.seconds:.1f} s; "

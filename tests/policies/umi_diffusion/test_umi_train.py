@@ -148,3 +148,16 @@ def test_train_saves_along_the_way_and_atomically(dataset_path, tmp_path):
     UmiDiffusionPolicy(UmiDiffusionOptions(checkpoint=out, augmentation="deterministic"))
     with pytest.raises(ConfigError, match="save_every"):
         train_policy(dataset_path, tmp_path / "x.ckpt", steps=2, save_every=0, log=None)
+
+
+def test_observation_horizons_are_configurable_and_checked(dataset_path, tmp_path):
+    out = tmp_path / "h1.ckpt"
+    train_policy(dataset_path, out, steps=1, batch_size=2, image_obs_horizon=1, low_dim_obs_horizon=1, log=None)
+    policy = UmiDiffusionPolicy(UmiDiffusionOptions(checkpoint=out, augmentation="deterministic"))
+    assert {k.horizon for k in (*policy.spec.rgb_keys, *policy.spec.low_dim_keys)} == {1}
+    ds = open_dataset(dataset_path)
+    obs = Observation(0.0, ds.T_task_tcp[0], float(ds.gripper_width[0]),
+                      {"wrist_camera": CameraFrame(0.0, "wrist_camera", ds.images[0])})  # fmt: skip
+    assert np.all(np.isfinite(policy.predict(obs).positions))
+    with pytest.raises(ConfigError, match="horizons must be >= 1"):
+        train_policy(dataset_path, tmp_path / "x.ckpt", steps=1, low_dim_obs_horizon=0, log=None)
