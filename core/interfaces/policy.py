@@ -48,3 +48,23 @@ class TrajectoryPolicy(ABC):
     @abstractmethod
     def predict(self, obs: Observation) -> Trajectory:
         """A trajectory starting at or after ``obs.t``."""
+
+
+class PolicyWrapper(TrajectoryPolicy):
+    """Runs ``inner`` at its rate with its observations, forwarding ``reset``, ``observe`` and
+    ``predict``; subclasses change what they need (noise injection, command recording)."""
+
+    def __init__(self, inner: TrajectoryPolicy) -> None:
+        self.inner = inner
+        self.rate_hz = inner.rate_hz
+        self.observation_spec = inner.observation_spec
+        self.observation_period_s = inner.observation_period_s
+
+    def reset(self, seed: int) -> None:
+        self.inner.reset(seed)
+
+    def observe(self, obs: Observation) -> None:
+        self.inner.observe(obs)
+
+    def predict(self, obs: Observation) -> Trajectory:
+        return self.inner.predict(obs)

@@ -27,27 +27,21 @@ import numpy as np
 
 from core import geometry as geo
 from core.errors import ConfigError
-from core.interfaces.policy import ObservationSpec, TrajectoryPolicy
+from core.interfaces.policy import ObservationSpec, PolicyWrapper, TrajectoryPolicy
 from core.trajectory import Trajectory
 from core.values import Observation
 
 
-class CommandRecorder(TrajectoryPolicy):
+class CommandRecorder(PolicyWrapper):
     """``inner`` unchanged, remembering the last trajectory it returned (see :meth:`command`)."""
 
     def __init__(self, inner: TrajectoryPolicy) -> None:
-        self.inner = inner
-        self.rate_hz = inner.rate_hz
-        self.observation_spec = inner.observation_spec
-        self.observation_period_s = inner.observation_period_s
+        super().__init__(inner)
         self.last: Trajectory | None = None
 
     def reset(self, seed: int) -> None:
-        self.inner.reset(seed)
+        super().reset(seed)
         self.last = None
-
-    def observe(self, obs: Observation) -> None:
-        self.inner.observe(obs)
 
     def predict(self, obs: Observation) -> Trajectory:
         traj = self.inner.predict(obs)

@@ -20,7 +20,7 @@ import numpy as np
 
 from core import geometry as geo
 from core.errors import ConfigError
-from core.interfaces.policy import TrajectoryPolicy
+from core.interfaces.policy import PolicyWrapper, TrajectoryPolicy
 from core.trajectory import Trajectory
 from core.values import Observation
 
@@ -55,25 +55,19 @@ class OrnsteinUhlenbeck:
         return np.stack([np.interp(t, grid, self.values[:, d]) for d in range(self.values.shape[1])], axis=-1)
 
 
-class PerturbedPolicy(TrajectoryPolicy):
+class PerturbedPolicy(PolicyWrapper):
     """``inner``'s trajectories moved by smooth random offsets (see the module docstring)."""
 
     def __init__(self, inner: TrajectoryPolicy, std_m: float, std_rad: float, time_constant_s: float = 0.5) -> None:
-        self.inner = inner
+        super().__init__(inner)
         self.std_m, self.std_rad, self.time_constant_s = std_m, std_rad, time_constant_s
-        self.rate_hz = inner.rate_hz
-        self.observation_spec = inner.observation_spec
-        self.observation_period_s = inner.observation_period_s
         self.reset(0)
 
     def reset(self, seed: int) -> None:
-        self.inner.reset(seed)
+        super().reset(seed)
         rng = np.random.default_rng([int(seed), 0x5EED])
         self.position_noise = OrnsteinUhlenbeck(3, self.std_m, self.time_constant_s, int(rng.integers(2**31)))
         self.rotation_noise = OrnsteinUhlenbeck(3, self.std_rad, self.time_constant_s, int(rng.integers(2**31)))
-
-    def observe(self, obs: Observation) -> None:
-        self.inner.observe(obs)
 
     def predict(self, obs: Observation) -> Trajectory:
         traj = self.inner.predict(obs)
