@@ -9,7 +9,8 @@ command at that frame (:mod:`.expert_commands`). Only successful episodes are ke
 :func:`policies.umi_diffusion.dataset.write_episodes`.
 
 With ``--learner CONFIG`` the policy of that run config drives the robot while the
-demonstrator only commands in the background (DAgger); all episodes are kept, since the
+demonstrator plans in the background and takes over where the learner strays too far
+(DAgger, :class:`~.expert_commands.ShadowedPolicy`); all episodes are kept, since the
 learner's failures are the states it needs the expert's commands at.
 """
 
@@ -96,6 +97,8 @@ def collect(config: Path, out: Path, episodes: int, image_size: int = 96, fps: f
     learner_run = None if learner is None else resolve(load_config(learner), default_registry(), source=str(learner))
     if learner_run is not None and not commands:
         raise SystemExit("--learner records the expert's commands at the learner's states: it cannot run with --no-commands")
+    if learner_run is not None and (perturb_m > 0 or perturb_rad > 0):
+        raise SystemExit("--learner and --perturb-m/--perturb-rad are two ways to collect off-path states; use one")
     keep_failures = keep_failures or learner_run is not None
     cfg = resolved.config.run
     first_seed = cfg.seed if seed is None else seed
@@ -126,7 +129,6 @@ def collect(config: Path, out: Path, episodes: int, image_size: int = 96, fps: f
         share = f", expert drove {driver.expert_share:.0%}" if isinstance(driver, ShadowedPolicy) else ""
         log(f"episode {k + 1}/{episodes} seed {first_seed + k}: {'success' if result.success else 'failure'}{share}, "
             f"{len(recorder.images)} frames, kept {len(kept)}, {time.perf_counter() - start:.0f} s")
-
     if not kept:
         raise SystemExit("no episode succeeded: nothing to write (use --keep-failures to write them anyway)")
     write_episodes(out, kept)
@@ -153,8 +155,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-commands", dest="commands", action="store_false",
                         help="record only UMI's arrays, not the demonstrator's commanded poses")
     parser.add_argument("--learner", type=Path,
-                        help="DAgger: a run config whose policy drives while the demonstrator only commands "
-                             "(e.g. configs/cup_umi_diffusion.toml); keeps every episode")
+                        help="DAgger: a run config whose policy drives while the demonstrator plans in the background "
+                             "and takes over beyond --takeover-m/--takeover-rad; keeps every episode")
     parser.add_argument("--takeover-m", type=float, default=0.03,
                         help="DAgger: the expert drives while the learner is farther than this from its command [m]")
     parser.add_argument("--takeover-rad", type=float, default=0.3,
