@@ -19,6 +19,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
+from core.errors import ConfigError
 from core.trajectory import Trajectory
 from core.values import Observation
 
@@ -68,3 +69,11 @@ class PolicyWrapper(TrajectoryPolicy):
 
     def predict(self, obs: Observation) -> Trajectory:
         return self.inner.predict(obs)
+
+    def inner_task_trajectory(self, obs: Observation, purpose: str) -> Trajectory:
+        """``inner.predict(obs)``, which must be in the task frame (``purpose`` names the wrapper
+        in the error)."""
+        traj = self.inner.predict(obs)
+        if traj.frame != "task":
+            raise ConfigError(f"{purpose} needs task-frame trajectories, the wrapped policy returned frame {traj.frame!r}")
+        return traj

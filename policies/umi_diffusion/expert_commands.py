@@ -44,9 +44,7 @@ class CommandRecorder(PolicyWrapper):
         self.last = None
 
     def predict(self, obs: Observation) -> Trajectory:
-        traj = self.inner.predict(obs)
-        if traj.frame != "task":
-            raise ConfigError(f"recording commands needs task-frame trajectories, the expert returned frame {traj.frame!r}")
+        traj = self.inner_task_trajectory(obs, "recording commands")
         self.last = traj
         return traj
 
@@ -97,7 +95,7 @@ class ShadowedPolicy(TrajectoryPolicy):
         expert_traj = self.expert.predict(obs)
         T_cmd, _ = self.expert.command(obs.t)
         dp = float(np.linalg.norm(T_cmd[:3, 3] - obs.T_task_tcp[:3, 3]))
-        da = float(np.linalg.norm(geo.matrix_to_rotvec(T_cmd[:3, :3].T @ obs.T_task_tcp[:3, :3])))
+        da = float(geo.geodesic_angle(T_cmd[:3, :3], obs.T_task_tcp[:3, :3]))
         scale = 0.5 if self.expert_driving else 1.0  # hysteresis: hand back within half the distance
         self.expert_driving = dp > scale * self.takeover_m or da > scale * self.takeover_rad
         learner_traj = self.learner.predict(obs)  # always called, so its observation history stays whole

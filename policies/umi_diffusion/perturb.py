@@ -70,9 +70,7 @@ class PerturbedPolicy(PolicyWrapper):
         self.rotation_noise = OrnsteinUhlenbeck(3, self.std_rad, self.time_constant_s, int(rng.integers(2**31)))
 
     def predict(self, obs: Observation) -> Trajectory:
-        traj = self.inner.predict(obs)
-        if traj.frame != "task":
-            raise ConfigError(f"noise injection needs task-frame trajectories, the expert returned frame {traj.frame!r}")
+        traj = self.inner_task_trajectory(obs, "noise injection")
         dq = geo.rotvec_to_quat(self.rotation_noise(traj.times))
         return Trajectory(traj.times, traj.positions + self.position_noise(traj.times),
                           geo.quat_multiply(dq, traj.quats), traj.gripper, frame="task")  # fmt: skip
