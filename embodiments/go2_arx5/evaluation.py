@@ -9,7 +9,10 @@ samplers so evaluation and training share one definition):
 * ``random``: the paper's random-waypoint recipe; ``pushing``: the pushing recipe;
 * ``file:PATH``: recorded TCP trajectories (``.npz``: ``ee_pos``, ``ee_axis_angle``,
   ``episode_ends``, ``frequency_hz``), e.g. from the scripted cup and toss experts
-  (``mobilize record-trajectories``).
+  (``mobilize record-trajectories``). A file with ``T_task_stance`` (where its task stands a
+  legged robot) is placed as that task places it relative to the robot (heights above the
+  floor kept); one without is translated onto the start TCP
+  (:func:`~embodiments.go2_arx5.rl_wbc.training.samplers.anchor_recorded`).
 
 Metrics per facts §5: position error (mean ``|p_tcp - p_target|``), orientation error (mean
 geodesic angle), survival (no forbidden contact over 1 N on base, hips, thighs, arm links 1-5,
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +35,7 @@ import pinocchio as pin
 from rich.table import Table
 
 from core.console import make_console
+from core.errors import ConfigError
 from core.interfaces.policy import TrajectoryPolicy
 from core.interfaces.task import Task
 from core.registry import BuildContext, default_registry
@@ -42,6 +47,7 @@ from embodiments.go2_arx5.embodiment import Go2Arx5
 from embodiments.go2_arx5.rl_wbc.training import samplers
 from embodiments.go2_arx5.rl_wbc.training.config import PushingRecipe, RandomRecipe, TerminationConfig
 from embodiments.go2_arx5.rl_wbc.training.metrics import SUPPLY_V, power_coefficients
+from embodiments.go2_arx5.stance import floor_frame
 from tasks.scene_kit import base_scene
 
 #: paper Table 1 (toss trajectories, sim, 500 episodes of 17 s): pos cm, orn deg, survival %, power kW
@@ -127,8 +133,10 @@ class PowerProbe:
         self.n += 1
 
 
-def trajectory_set(name: str, count: int, duration_s: float, T_start: np.ndarray, seed: int) -> list[Trajectory]:
-    """``count`` task-frame trajectories of a set (see the module docstring)."""
+def trajectory_set(name: str, count: int, duration_s: float, T_start: np.ndarray, seed: int,
+                   T_world_stance: np.ndarray | None = None) -> list[Trajectory]:  # fmt: skip
+    """``count`` task-frame trajectories of a set (see the module docstring); ``T_start`` is the
+    start TCP pose, ``T_world_stance`` the floor frame under the robot (for placed recordings)."""
     rng = np.random.default_rng(seed)
     if name == "random":
         items = [samplers.random_trajectory(rng, RandomRecipe(duration_s=duration_s), T_start) for _ in range(count)]
@@ -136,7 +144,9 @@ def trajectory_set(name: str, count: int, duration_s: float, T_start: np.ndarray
         items = [samplers.pushing_trajectory(rng, PushingRecipe(duration_s=duration_s), T_start) for _ in range(count)]
     elif name.startswith("file:"):
         recorded = samplers.load_recorded(name[5:])
-        items = [samplers.anchor_recorded(p, q, T_start, 1.0) for p, q in recorded]
+        T_task_stance = samplers.recorded_stance(name[5:])
+        placement = {} if T_task_stance is None else {"T_task_stance": T_task_stance, "T_world_stance": T_world_stance}
+        items = [samplers.anchor_recorded(p, q, T_start, 1.0, **placement) for p, q in recorded]
         items = [items[i % len(items)] for i in range(count)]
     else:
         raise ValueError(f"unknown trajectory set {name!r}; use random, pushing or file:PATH")
@@ -156,13 +166,18 @@ def start_tcp_pose(embodiment: Go2Arx5) -> np.ndarray:
     return pm.frame_transform(model, data, "tcp")
 
 
+def world_stance(embodiment: Go2Arx5) -> np.ndarray:
+    """``T_task_floor`` under the evaluation's standing robot (the identity: it stands at the origin)."""
+    return floor_frame(embodiment.standing_base_transform(), embodiment.nominal_base_height())
+
+
 def evaluate(controller: str, controller_options: dict, set_name: str, episodes: int, duration_s: float,
              seed: int = 0, progress=None) -> dict[str, float]:
     """Run ``episodes`` tracking episodes; returns the Table 1 metrics of the set."""
     registry = default_registry()
     embodiment = Go2Arx5()
     T_task_tcp0 = start_tcp_pose(embodiment)
-    trajectories = trajectory_set(set_name, episodes, duration_s, T_task_tcp0, seed)
+    trajectories = trajectory_set(set_name, episodes, duration_s, T_task_tcp0, seed, world_stance(embodiment))
     termination = TerminationConfig()
     k = power_coefficients(embodiment.joint_names) * SUPPLY_V
     rows = []
@@ -200,15 +215,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ablation", choices=("none", "zero_preview_offsets"), default="none",
                         help="rl_wbc only: every preview slot sampled at now (the published hardware quirk); "
                              "the no-preview and body-frame ablations are separate trainings (training config switches)")
+    parser.add_argument("--controller-options", type=json.loads, default={}, metavar="JSON",
+                        help='the controller\'s options as a JSON object, e.g. \'{"tcp_max_speed_m_s": 3.0}\' '
+                             "(validated by the plugin)")
     parser.add_argument("--csv", type=Path, help="write the table as CSV")
 
 
 def run(args: argparse.Namespace) -> int:
     console = make_console()
-    options: dict = {}
+    options = args.controller_options
+    if not isinstance(options, dict):
+        raise ConfigError(f"--controller-options must be a JSON object, got {type(options).__name__}")
+    options = dict(options)
     if args.ablation == "zero_preview_offsets":
         options["zero_preview_offsets"] = True
-    table = Table(title=f"tracking: {args.controller} on go2_arx5, {args.episodes} x {args.duration:g} s per set")
+    shown = f" {json.dumps(options)}" if options else ""
+    table = Table(title=f"tracking: {args.controller}{shown} on go2_arx5, {args.episodes} x {args.duration:g} s per set")
     for col in ("set / reference", "episodes", "pos err cm", "orn err deg", "survival %", "power kW (paper formula)",
                 "mech power kW"):
         table.add_column(col, justify="right")

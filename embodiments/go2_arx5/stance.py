@@ -42,3 +42,12 @@ def rotation_to_vertical(up: np.ndarray) -> np.ndarray:
     if s < 1e-12:
         return np.eye(3) if up[2] > 0.0 else geo.rotvec_to_matrix([np.pi, 0.0, 0.0])
     return geo.rotvec_to_matrix(axis / s * np.arctan2(s, up[2]))
+
+
+def floor_frame(T_ref_base: np.ndarray, base_height: float) -> np.ndarray:
+    """``T_ref_floor`` ``(4, 4)``: the floor frame under a standing base at ``T_ref_base``:
+    origin ``base_height`` [m] below the base origin, z up, x along the base's heading (its yaw;
+    the small pitch of the default stance is dropped)."""
+    T_ref_base = np.asarray(T_ref_base, dtype=np.float64)
+    yaw = float(np.arctan2(T_ref_base[1, 0], T_ref_base[0, 0]))
+    return geo.make_transform(geo.yaw_rotation(yaw), T_ref_base[:3, 3] - np.array([0.0, 0.0, base_height]))

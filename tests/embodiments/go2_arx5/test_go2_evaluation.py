@@ -6,9 +6,11 @@ import mujoco
 import numpy as np
 import pytest
 
+from core import geometry as geo
+from core.errors import ConfigError
 from embodiments.go2_arx5 import evaluation as ev
 from embodiments.go2_arx5.record_trajectories import record
-from embodiments.go2_arx5.rl_wbc.training.samplers import load_recorded
+from embodiments.go2_arx5.rl_wbc.training.samplers import load_recorded, recorded_stance
 
 
 def test_static_hold_tracks_and_survives(tmp_path):
@@ -16,7 +18,6 @@ def test_static_hold_tracks_and_survives(tmp_path):
     survival, and the literal (paper) power above the mechanical one."""
     hold = tmp_path / "hold.npz"
     n = 400
-    from core import geometry as geo
     from embodiments.go2_arx5.embodiment import Go2Arx5
 
     rotvec = geo.matrix_to_rotvec(ev.start_tcp_pose(Go2Arx5())[:3, :3])
@@ -53,6 +54,36 @@ def test_record_then_load(tmp_path):
     pos, quat = trajectories[0]
     assert pos.shape == (200, 3) and quat.shape == (200, 4)
     np.testing.assert_allclose(np.linalg.norm(quat, axis=1), 1.0, atol=1e-9)
+    # the floor under the Go2 + ARX5 where the reach task stands it
+    from core.config import load_config, resolve
+    from core.registry import default_registry
+    from embodiments.go2_arx5.embodiment import Go2Arx5
+
+    T_task_stance = recorded_stance(out)
+    task = resolve(load_config(config), default_registry()).task.build(None)
+    T_task_base = task.robot_placement(Go2Arx5())
+    np.testing.assert_allclose(T_task_stance[:3, :3], T_task_base[:3, :3], atol=1e-12)
+    np.testing.assert_allclose(T_task_stance[:3, 3], T_task_base[:3, 3] - [0, 0, Go2Arx5().nominal_base_height()])
+    plain = tmp_path / "plain.npz"
+    record(config, plain, 1, log=lambda *_: None, stance_for=None)
+    assert recorded_stance(plain) is None
+    with pytest.raises(ConfigError, match="not a mobile-base embodiment"):
+        record(config, plain, 1, log=lambda *_: None, stance_for="ur5e")
+
+
+def test_a_placed_recording_is_tracked_where_the_task_has_it(tmp_path):
+    """A target recorded 0.45 m ahead of the stance and 0.7 m above the floor comes out there in
+    the evaluation world (the floor under the robot at the origin), whatever the recording's frame."""
+    from embodiments.go2_arx5.embodiment import Go2Arx5
+    from embodiments.go2_arx5.rl_wbc.training.samplers import save_recorded
+
+    emb = Go2Arx5()
+    T_task_stance = geo.make_transform(geo.yaw_rotation(1.0), np.array([2.0, -1.0, -0.2]))
+    ahead = geo.transform_points(T_task_stance, np.array([0.45, 0.0, 0.7]))
+    path = save_recorded(tmp_path / "placed.npz", [(np.tile(ahead, (40, 1)), np.zeros((40, 3)))], T_task_stance)
+    np.testing.assert_allclose(ev.world_stance(emb), np.eye(4), atol=1e-12)
+    (traj,) = ev.trajectory_set(f"file:{path}", 1, 1.0, ev.start_tcp_pose(emb), 0, ev.world_stance(emb))
+    np.testing.assert_allclose(traj.positions[-1], [0.45, 0.0, 0.7], atol=1e-9)
 
 
 def test_unknown_set_is_refused():

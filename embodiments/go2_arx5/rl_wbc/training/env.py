@@ -47,6 +47,7 @@ from embodiments.go2_arx5.rl_wbc.training.randomization import DomainRandomizer,
 from embodiments.go2_arx5.rl_wbc.training.samplers import build_bank
 from embodiments.go2_arx5.rl_wbc.training.scene import nominal_tcp_pose
 from embodiments.go2_arx5.rl_wbc.training.trajectory_bank import TrajectoryBank
+from embodiments.go2_arx5.stance import floor_frame
 
 LINVEL_SCALE = 2.0  # critic: base linear velocity factor [1/(m/s)]
 
@@ -86,7 +87,9 @@ class WbcEnv(VecEnv):
         self.T_start_tcp = nominal_tcp_pose(r.model, r.index, self.q_default)
         self.T_base_nominal = emb.standing_base_transform()
         self.T_nominal_inv = geo.invert_transform(self.T_base_nominal)
-        self.bank = bank if bank is not None else build_bank(c.trajectories, self.T_start_tcp)
+        self.bank = bank if bank is not None else build_bank(
+            c.trajectories, self.T_start_tcp, floor_frame(self.T_base_nominal, emb.nominal_base_height())
+        )
         self.curriculum = SigmaCurriculum(c.curriculum)
         try:
             self.term_ids = r.index.bodies(r.model, c.termination.bodies)

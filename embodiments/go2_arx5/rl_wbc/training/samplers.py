@@ -12,9 +12,14 @@ from) the robot's nominal start TCP pose ``T_start`` (default stance at the orig
 * **pushing** (facts: 200 x 10 s): down from the start pose to ``height_m`` in ``descend_s``
   (minimum jerk), then straight along +x at constant speed for a distance uniform in
   ``distance_range_m``, orientation held.
-* **umi**: a ``.npz`` of recorded TCP trajectories (see :func:`load_recorded`), translated so
-  the first recorded position is the start TCP position, orientations as recorded (the file's
-  frame must be gravity-aligned, z up), preceded by a ``lead_in_s`` blend from ``T_start``.
+* **umi**: a ``.npz`` of recorded TCP trajectories (see :func:`load_recorded`), placed by
+  :func:`anchor_recorded` and preceded by a ``lead_in_s`` blend from ``T_start``. A file that
+  carries ``T_task_stance`` (the floor frame under the legged robot where its task stands one,
+  written by ``mobilize record-trajectories``) is moved rigidly so the trajectories sit where
+  that task has them relative to the robot: heights above the floor kept, as the paper's
+  loader keeps them.
+  Without it, the trajectories are translated so the first recorded position is the start TCP
+  position, orientations as recorded (the file's frame must be gravity-aligned, z up).
 """
 
 from __future__ import annotations
@@ -124,21 +129,64 @@ def load_recorded(path: str | Path) -> list[tuple[np.ndarray, np.ndarray]]:
     return [(pos[a:b].astype(np.float64), quats[a:b]) for a, b in zip(starts, ends)]
 
 
-def save_recorded(path: str | Path, trajectories: list[tuple[np.ndarray, np.ndarray]]) -> Path:
-    """Write ``[(ee_pos (T, 3) [m], ee_axis_angle (T, 3) [rad])]`` (200 Hz) in the format of :func:`load_recorded`."""
+def recorded_stance(path: str | Path) -> np.ndarray | None:
+    """The optional ``T_task_stance`` ``(4, 4)`` of a recorded-trajectory file: the floor frame
+    under the standing robot the trajectories were recorded for (origin on the floor below the
+    base, z up, x along its heading; :func:`embodiments.go2_arx5.stance.floor_frame`), in the
+    file's task frame; None if absent. It must be rigid and level (a rotation about z only)."""
+    path = Path(path)
+    arrays = read_npz(path, TrajectoryError, "trajectory file")
+    if "T_task_stance" not in arrays:
+        return None
+    T = np.asarray(arrays["T_task_stance"], dtype=np.float64)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise TrajectoryError(f"{path}: T_task_stance must be a finite (4, 4) transform, got shape {T.shape}")
+    if not geo.is_rigid(T) or abs(T[2, 2] - 1.0) > 1e-6:
+        raise TrajectoryError(f"{path}: T_task_stance must be a rigid, level transform (a rotation about z only)")
+    return T
+
+
+def save_recorded(
+    path: str | Path, trajectories: list[tuple[np.ndarray, np.ndarray]], T_task_stance: np.ndarray | None = None
+) -> Path:
+    """Write ``[(ee_pos (T, 3) [m], ee_axis_angle (T, 3) [rad])]`` (200 Hz) in the format of
+    :func:`load_recorded`, with the optional ``T_task_stance`` of :func:`recorded_stance`."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     pos = np.concatenate([np.asarray(p, float) for p, _ in trajectories])
     rotvec = np.concatenate([np.asarray(r, float) for _, r in trajectories])
     ends = np.cumsum([len(p) for p, _ in trajectories])
+    extra = {} if T_task_stance is None else {"T_task_stance": np.asarray(T_task_stance, dtype=np.float64)}
     with path.open("wb") as f:
-        np.savez(f, ee_pos=pos, ee_axis_angle=rotvec, episode_ends=ends, frequency_hz=np.array(TRAJECTORY_RATE_HZ))
+        np.savez(f, ee_pos=pos, ee_axis_angle=rotvec, episode_ends=ends, frequency_hz=np.array(TRAJECTORY_RATE_HZ),
+                 **extra)  # fmt: skip
     return path
 
 
-def anchor_recorded(pos: np.ndarray, quat: np.ndarray, T_start: np.ndarray, lead_in_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Translate a recorded trajectory onto the start TCP and prepend the lead-in blend."""
-    pos = pos - pos[0] + T_start[:3, 3]
+def anchor_recorded(
+    pos: np.ndarray,
+    quat: np.ndarray,
+    T_start: np.ndarray,
+    lead_in_s: float,
+    T_task_stance: np.ndarray | None = None,
+    T_world_stance: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Place a recorded trajectory (positions ``(T, 3)`` [m], wxyz quats ``(T, 4)``, file frame)
+    in the world of ``T_start`` (the robot's start TCP pose) and prepend the lead-in blend.
+
+    With the file's ``T_task_stance`` and the floor frame under the robot here,
+    ``T_world_stance`` (both ``(4, 4)``), the trajectory is moved by
+    ``T_world_stance @ inv(T_task_stance)``: it is where the recording's task has it relative to
+    the robot. Without them it is translated so its first position is the start TCP position.
+    """
+    if (T_task_stance is None) != (T_world_stance is None):
+        raise ValueError("anchor_recorded needs both T_task_stance and T_world_stance, or neither")
+    if T_task_stance is not None:
+        M = T_world_stance @ geo.invert_transform(T_task_stance)
+        pos = geo.transform_points(M, pos)
+        quat = geo.quat_multiply(geo.matrix_to_quat(M[:3, :3]), quat)
+    else:
+        pos = pos - pos[0] + T_start[:3, 3]
     if lead_in_s <= 0.0:
         return pos, quat
     q0 = geo.matrix_to_quat(T_start[:3, :3])
@@ -147,8 +195,9 @@ def anchor_recorded(pos: np.ndarray, quat: np.ndarray, T_start: np.ndarray, lead
     return np.concatenate([p_in[:-1], pos]), np.concatenate([q_in[:-1], quat])
 
 
-def build_bank(cfg: TrajectoryConfig, T_start: np.ndarray) -> TrajectoryBank:
-    """All enabled sources in one bank (reproducible from ``cfg.seed``)."""
+def build_bank(cfg: TrajectoryConfig, T_start: np.ndarray, T_world_stance: np.ndarray) -> TrajectoryBank:
+    """All enabled sources in one bank (reproducible from ``cfg.seed``); ``T_start`` is the
+    robot's start TCP pose, ``T_world_stance`` the floor frame under it (for placed recordings)."""
     rng = np.random.default_rng(cfg.seed)
     items, sources = [], []
     for _ in range(cfg.random.count):
@@ -158,7 +207,9 @@ def build_bank(cfg: TrajectoryConfig, T_start: np.ndarray) -> TrajectoryBank:
         items.append(pushing_trajectory(rng, cfg.pushing, T_start))
         sources.append("pushing")
     if cfg.umi.path is not None:
+        T_task_stance = recorded_stance(cfg.umi.path)
+        placement = {} if T_task_stance is None else {"T_task_stance": T_task_stance, "T_world_stance": T_world_stance}
         for p, q in load_recorded(cfg.umi.path):
-            items.append(anchor_recorded(p, q, T_start, cfg.umi.lead_in_s))
+            items.append(anchor_recorded(p, q, T_start, cfg.umi.lead_in_s, **placement))
             sources.append("umi")
     return TrajectoryBank.from_list(items, sources)

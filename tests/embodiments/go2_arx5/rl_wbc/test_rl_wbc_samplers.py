@@ -16,11 +16,13 @@ from embodiments.go2_arx5.rl_wbc.training.samplers import (
     load_recorded,
     pushing_trajectory,
     random_trajectory,
+    recorded_stance,
     save_recorded,
 )
 from embodiments.go2_arx5.rl_wbc.training.trajectory_bank import TrajectoryBank
 
 T_START = geo.make_transform(geo.rotvec_to_matrix([0.0, -1.35, 0.0]), np.array([0.38, 0.0, 0.76]))
+T_FLOOR = np.eye(4)  # the floor frame under the robot that starts at T_START
 
 
 def test_random_recipe_stays_in_its_box_and_speed_range():
@@ -117,15 +119,60 @@ def test_bank_pads_with_the_last_pose_and_samples_on_the_5ms_grid():
 
 def test_empty_bank_is_refused_with_the_fix():
     with pytest.raises(TrajectoryError, match="enable at least one source"):
-        build_bank(TrajectoryConfig(random=RandomRecipe(count=0)), T_START)
+        build_bank(TrajectoryConfig(random=RandomRecipe(count=0)), T_START, T_FLOOR)
 
 
 def test_bank_mixes_sources_reproducibly(tmp_path):
     rec = save_recorded(tmp_path / "rec.npz", [(np.zeros((50, 3)), np.zeros((50, 3)))] * 2)
     cfg = TrajectoryConfig(random=RandomRecipe(count=2, duration_s=2.0), pushing=PushingRecipe(count=1, duration_s=3.0),
                            umi={"path": rec, "lead_in_s": 0.0})  # fmt: skip
-    a, b = build_bank(cfg, T_START), build_bank(cfg, T_START)
+    a, b = build_bank(cfg, T_START, T_FLOOR), build_bank(cfg, T_START, T_FLOOR)
     assert a.sources.tolist() == ["random", "random", "pushing", "umi", "umi"]
     assert a.lengths.tolist() == [401, 401, 601, 50, 50]
     np.testing.assert_array_equal(a.positions, b.positions)
     np.testing.assert_allclose(a.positions[3, :50], np.repeat(T_START[None, :3, 3], 50, 0), atol=1e-6)
+
+
+def test_placed_recordings_keep_where_the_task_has_them_relative_to_the_robot(tmp_path):
+    """A file with the task's ``T_task_stance``: every pose is moved by
+    ``T_world_stance @ inv(T_task_stance)``, so poses relative to the robot (and heights above
+    the floor) are the task's; the lead-in blends from the start TCP to the first recorded pose."""
+    rng = np.random.default_rng(3)
+    pos = rng.uniform(-0.5, 0.5, size=(120, 3)) + [0.0, 0.0, 0.6]
+    rotvec = rng.normal(size=(120, 3)) * 0.5
+    T_task_stance = geo.make_transform(geo.yaw_rotation(0.7), np.array([-0.4, 0.2, -0.7]))
+    T_world_stance = geo.make_transform(geo.yaw_rotation(-0.2), np.array([1.0, 0.5, 0.0]))
+    path = save_recorded(tmp_path / "placed.npz", [(pos, rotvec)], T_task_stance)
+    np.testing.assert_allclose(recorded_stance(path), T_task_stance)
+    ((p_rec, q_rec),) = load_recorded(path)
+    p, q = anchor_recorded(p_rec, q_rec, T_START, 0.25, T_task_stance=T_task_stance, T_world_stance=T_world_stance)
+    lead = 50  # 0.25 s at 200 Hz
+    np.testing.assert_allclose(p[0], T_START[:3, 3])
+    T_stance_rec = geo.relative_transform(T_task_stance, geo.pose_to_transform(p_rec, q_rec))
+    T_stance_placed = geo.relative_transform(T_world_stance, geo.pose_to_transform(p[lead:], q[lead:]))
+    np.testing.assert_allclose(T_stance_placed, T_stance_rec, atol=1e-9)
+    with pytest.raises(ValueError, match="both"):
+        anchor_recorded(p_rec, q_rec, T_START, 0.0, T_task_stance=T_task_stance)
+
+
+def test_a_file_without_a_stance_has_none_and_a_bad_stance_is_refused(tmp_path):
+    plain = save_recorded(tmp_path / "plain.npz", [(np.zeros((5, 3)), np.zeros((5, 3)))])
+    assert recorded_stance(plain) is None
+    tilted = save_recorded(tmp_path / "tilted.npz", [(np.zeros((5, 3)), np.zeros((5, 3)))],
+                           geo.make_transform(geo.rotvec_to_matrix([0.3, 0.0, 0.0])))  # fmt: skip
+    with pytest.raises(TrajectoryError, match="level"):
+        recorded_stance(tilted)
+    wrong = _write(tmp_path / "wrong.npz", ee_pos=np.zeros((5, 3)), ee_axis_angle=np.zeros((5, 3)),
+                   frequency_hz=np.array(200.0), T_task_stance=np.eye(3))  # fmt: skip
+    with pytest.raises(TrajectoryError, match=r"\(4, 4\)"):
+        recorded_stance(wrong)
+
+
+def test_a_placed_umi_source_enters_the_bank_placed(tmp_path):
+    T_task_stance = geo.make_transform(np.eye(3), np.array([-0.5, 0.0, -0.2]))  # task frame on a table top
+    pos = np.tile([0.0, 0.0, 0.5], (40, 1))
+    rec = save_recorded(tmp_path / "rec.npz", [(pos, np.zeros((40, 3)))], T_task_stance)
+    cfg = TrajectoryConfig(random=RandomRecipe(count=0), pushing=PushingRecipe(count=0),
+                           umi={"path": rec, "lead_in_s": 0.0})  # fmt: skip
+    bank = build_bank(cfg, T_START, T_FLOOR)
+    np.testing.assert_allclose(bank.positions[0, :40], np.tile([0.5, 0.0, 0.7], (40, 1)), atol=1e-6)
