@@ -54,8 +54,13 @@ SLIP_M = 0.015
 RELEASE_OFFSET = np.array([0.05, 0.0, 0.38])
 AIM_HEIGHT_M = 0.05  # the ball's centre passes this high above the bin's floor centre
 THROW_ELEVATION_RAD = np.radians(45.0)
-THROW_ACCEL_M_S2 = 12.0
-COAST_S = 0.12  # constant speed before the release (and after it)
+#: a short, hard throw: at 25 m/s^2 and 0.06 s of coasting the whole swing (speed-up, coast,
+#: release, coast, stop) is 0.49 m long instead of 1.0 m at 12 m/s^2 and 0.12 s. The longer
+#: one started 27 cm behind and 35 cm below the release (for the Go2 + ARX5, inside its
+#: trunk) and stopped 0.96 m above the floor, out of its reach; tracking the recorded swing it
+#: fell in 10 of 10 episodes, the short one in 1 of 5 (``mobilize eval-controller``).
+THROW_ACCEL_M_S2 = 25.0
+COAST_S = 0.06  # constant speed before the release (and after it)
 OPEN_RAMP_S = 0.03
 
 
