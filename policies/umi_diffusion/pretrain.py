@@ -32,6 +32,7 @@ recipe differs.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 
 import numpy as np
@@ -55,6 +56,8 @@ HEAD_WIDTH = 256
 PRETRAIN_LR = 1.0e-3
 #: frames encoded per forward pass when caching features
 CACHE_BATCH = 256
+#: frames between two progress lines while caching
+CACHE_PROGRESS_FRAMES = 25_000
 #: smallest keypoint standard deviation the standardisation divides by
 FEATURE_STD_FLOOR = 1.0e-3
 
@@ -162,12 +165,18 @@ def cached_features(model: UmiDiffusionModel, ds: UmiDataset, device: torch.devi
     encoder = model.obs_encoder
     transform = ImageTransform(model.spec.augment, "deterministic")
     out = {}
+    every = max(CACHE_BATCH, CACHE_PROGRESS_FRAMES // CACHE_BATCH * CACHE_BATCH)
     for key in model.spec.rgb_keys:
         chunks = []
+        t0 = time.perf_counter()
         for start in range(0, len(ds), CACHE_BATCH):
             stop = min(len(ds), start + CACHE_BATCH)
             images = np.stack([prepare_image(ds.images[j], key.shape[1:]) for j in range(start, stop)])
             chunks.append(encoder.image_features(key.name, torch.from_numpy(images).to(device), transform))
+            if log is not None and stop % every == 0 and stop < len(ds):
+                rate = stop / (time.perf_counter() - t0)
+                log(f"caching {key.name} features: {stop}/{len(ds)} frames, {rate:.0f} frames/s, "
+                    f"{(len(ds) - stop) / rate / 60:.1f} min left")  # fmt: skip
         out[key.name] = torch.cat(chunks)
         if log is not None:
             log(f"cached {key.name} features of {len(ds)} frames: {tuple(out[key.name].shape)}")
