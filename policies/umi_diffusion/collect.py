@@ -6,7 +6,8 @@ at the UMI camera rate (59.94 fps by default), the wrist-camera image, the true 
 task frame (UMI gets it from SLAM) and the gripper width, and by default the demonstrator's
 command at that frame (:mod:`.expert_commands`). Only successful episodes are kept
 (``--keep-failures`` keeps all). The result is written with
-:func:`policies.umi_diffusion.dataset.write_episodes`.
+:class:`policies.umi_diffusion.dataset.DatasetWriter`, one episode at a time (an
+interrupted collection keeps the episodes it finished).
 
 With ``--learner CONFIG`` the policy of that run config drives the robot while the
 demonstrator plans in the background and takes over where the learner strays too far
@@ -30,7 +31,7 @@ from core.registry import BuildContext, default_registry
 from core.runtime.episode import Episode, EpisodeSettings
 from core.runtime.run import build_parts
 from core.runtime.safety import SafetyConfig
-from policies.umi_diffusion.dataset import write_episodes
+from policies.umi_diffusion.dataset import DatasetWriter
 from policies.umi_diffusion.expert_commands import CommandRecorder, ShadowedPolicy
 from policies.umi_diffusion.perturb import PerturbedPolicy
 
@@ -102,39 +103,46 @@ def collect(config: Path, out: Path, episodes: int, image_size: int = 96, fps: f
     keep_failures = keep_failures or learner_run is not None
     cfg = resolved.config.run
     first_seed = cfg.seed if seed is None else seed
-    kept, successes, start = [], 0, time.perf_counter()
-    for k in range(episodes):
-        parts = build_parts(resolved, first_seed + k)
-        recorder_of_commands = CommandRecorder(parts.policy) if commands else None
-        driver = recorder_of_commands or parts.policy  # the expert's own, unperturbed commands
-        if perturb_m > 0 or perturb_rad > 0:
-            driver = PerturbedPolicy(driver, perturb_m, perturb_rad, perturb_time_constant_s)
-        if learner_run is not None:
-            context = BuildContext(embodiment=parts.embodiment, task_name=resolved.task.entry.name, seed=first_seed + k)
-            driver = ShadowedPolicy(learner_run.policy.build(context), recorder_of_commands, takeover_m, takeover_rad)
-        parts = replace(parts, policy=driver)
-        safety = SafetyConfig.model_validate({**parts.embodiment.safety_overrides(), **resolved.config.safety})
-        episode = Episode(parts, EpisodeSettings(seed=first_seed + k, episode_length_s=cfg.episode_length_s,
-                                                 smoothing_window_s=cfg.smoothing_window_s, safety=safety))
-        recorder = DemoRecorder(episode, image_size, fps, commands=recorder_of_commands)
-        episode.step_hooks.append(recorder)
-        try:
-            result = episode.run()
-        finally:
-            recorder.close()
-            parts.odometry.close()
-        successes += result.success
-        if result.success or keep_failures:
-            kept.append(recorder.episode())
-        share = f", expert drove {driver.expert_share:.0%}" if isinstance(driver, ShadowedPolicy) else ""
-        log(f"episode {k + 1}/{episodes} seed {first_seed + k}: {'success' if result.success else 'failure'}{share}, "
-            f"{len(recorder.images)} frames, kept {len(kept)}, {time.perf_counter() - start:.0f} s")
-    if not kept:
+    writer: DatasetWriter | None = None  # opened at the first kept episode: never an empty dataset
+    successes, start = 0, time.perf_counter()
+    try:
+        for k in range(episodes):
+            parts = build_parts(resolved, first_seed + k)
+            recorder_of_commands = CommandRecorder(parts.policy) if commands else None
+            driver = recorder_of_commands or parts.policy  # the expert's own, unperturbed commands
+            if perturb_m > 0 or perturb_rad > 0:
+                driver = PerturbedPolicy(driver, perturb_m, perturb_rad, perturb_time_constant_s)
+            if learner_run is not None:
+                context = BuildContext(embodiment=parts.embodiment, task_name=resolved.task.entry.name,
+                                       seed=first_seed + k)  # fmt: skip
+                driver = ShadowedPolicy(learner_run.policy.build(context), recorder_of_commands, takeover_m,
+                                        takeover_rad)  # fmt: skip
+            parts = replace(parts, policy=driver)
+            safety = SafetyConfig.model_validate({**parts.embodiment.safety_overrides(), **resolved.config.safety})
+            episode = Episode(parts, EpisodeSettings(seed=first_seed + k, episode_length_s=cfg.episode_length_s,
+                                                     smoothing_window_s=cfg.smoothing_window_s, safety=safety))
+            recorder = DemoRecorder(episode, image_size, fps, commands=recorder_of_commands)
+            episode.step_hooks.append(recorder)
+            try:
+                result = episode.run()
+            finally:
+                recorder.close()
+                parts.odometry.close()
+            successes += result.success
+            if result.success or keep_failures:
+                writer = writer or DatasetWriter(out)
+                writer.append(recorder.episode())  # on disk now: an interruption keeps it
+            share = f", expert drove {driver.expert_share:.0%}" if isinstance(driver, ShadowedPolicy) else ""
+            log(f"episode {k + 1}/{episodes} seed {first_seed + k}: {'success' if result.success else 'failure'}"
+                f"{share}, {len(recorder.images)} frames, kept {len(writer) if writer else 0}, "
+                f"{time.perf_counter() - start:.0f} s")  # fmt: skip
+    finally:
+        if writer is not None:
+            writer.close()
+    if writer is None:
         raise SystemExit("no episode succeeded: nothing to write (use --keep-failures to write them anyway)")
-    write_episodes(out, kept)
-    frames = sum(len(e["gripper_width"]) for e in kept)
-    log(f"wrote {out}: {len(kept)} episodes, {frames} frames of {image_size}x{image_size} px at {fps:g} fps")
-    return {"episodes": float(episodes), "kept": float(len(kept)), "success_rate": successes / episodes}
+    log(f"wrote {out}: {len(writer)} episodes, {writer.frames} frames of {image_size}x{image_size} px at {fps:g} fps")
+    return {"episodes": float(episodes), "kept": float(len(writer)), "success_rate": successes / episodes}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

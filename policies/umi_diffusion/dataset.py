@@ -36,6 +36,7 @@ UMI's own config (``dataset_frequeny: 0``) and are not applied.
 from __future__ import annotations
 
 import os
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -63,55 +64,105 @@ COMMAND_KEYS = ("commanded_eef_pos", "commanded_eef_rot_axis_angle", "commanded_
 COMPRESSOR = Blosc(cname="zstd", clevel=5, shuffle=Blosc.SHUFFLE)
 
 
+def _episode_columns(ep: dict[str, np.ndarray], commanded: bool) -> dict[str, np.ndarray]:
+    """The dataset arrays of one episode (see :func:`write_episodes` for its keys)."""
+    T = np.asarray(ep["T_task_tcp"], dtype=np.float64)
+    pos, rotvec = T[:, :3, 3], geo.matrix_to_rotvec(T[:, :3, :3])
+    pose = np.concatenate([pos, rotvec], axis=-1)
+    cols = {
+        "camera0_rgb": np.asarray(ep["camera0_rgb"], dtype=np.uint8),
+        "robot0_eef_pos": pos,
+        "robot0_eef_rot_axis_angle": rotvec,
+        "robot0_gripper_width": np.asarray(ep["gripper_width"]).reshape(-1, 1),
+        "robot0_demo_start_pose": np.repeat(pose[:1], len(T), axis=0),
+        "robot0_demo_end_pose": np.repeat(pose[-1:], len(T), axis=0),
+    }
+    if commanded:
+        C = np.asarray(ep["commanded_T_task_tcp"], dtype=np.float64)
+        cols["commanded_eef_pos"] = C[:, :3, 3]
+        cols["commanded_eef_rot_axis_angle"] = geo.matrix_to_rotvec(C[:, :3, :3])
+        cols["commanded_gripper_width"] = np.asarray(ep["commanded_gripper_width"]).reshape(-1, 1)
+    return {k: (v if k == "camera0_rgb" else v.astype(np.float32)) for k, v in cols.items()}
+
+
+class DatasetWriter:
+    """Appends episodes to a UMI-layout dataset as they come (``with DatasetWriter(path) as w:
+    w.append(episode)``), so a long collection holds one episode in memory and a crash loses
+    only the episode under way.
+
+    A directory store is complete on disk after every :meth:`append` (``meta/episode_ends`` is
+    rewritten last). A path ending in ``.zip`` is written to a directory beside it and packed
+    into the zip store by :meth:`close`. The first episode decides whether the expert's commands
+    are stored; every later one must match (see :func:`write_episodes`).
+    """
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.path = Path(path)
+        self.zipped = self.path.suffix == ".zip"
+        self._dir = self.path.with_name(self.path.name + ".partial") if self.zipped else self.path
+        self._root = zarr.group(store=zarr.DirectoryStore(str(self._dir)), overwrite=True)
+        self._data = self._root.create_group("data")
+        self._ends: list[int] = []
+        self.commanded: bool | None = None
+
+    def __enter__(self) -> DatasetWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __len__(self) -> int:
+        return len(self._ends)
+
+    @property
+    def frames(self) -> int:
+        return self._ends[-1] if self._ends else 0
+
+    def append(self, ep: dict[str, np.ndarray]) -> None:
+        commanded = "commanded_T_task_tcp" in ep
+        if self.commanded is None:
+            self.commanded = commanded
+        elif commanded != self.commanded:
+            raise ValueError("either every episode has the expert's commands or none does")
+        for key, arr in _episode_columns(ep, commanded).items():
+            if key in self._data:
+                self._data[key].append(arr)
+            else:
+                chunks = (1, *arr.shape[1:]) if key == "camera0_rgb" else (4096, *arr.shape[1:])
+                self._data.array(key, arr, chunks=chunks, compressor=COMPRESSOR)
+        self._ends.append(self.frames + len(ep["gripper_width"]))
+        self._root.array("meta/episode_ends", np.array(self._ends, dtype=np.int64), compressor=COMPRESSOR,
+                         overwrite=True)  # fmt: skip
+
+    def close(self) -> Path:
+        """Finish the dataset (pack the zip store); returns its path."""
+        if self.zipped and self._dir.exists():
+            store = zarr.ZipStore(str(self.path), mode="w")
+            try:
+                zarr.copy_store(zarr.DirectoryStore(str(self._dir)), store)
+            finally:
+                store.close()
+            shutil.rmtree(self._dir)
+        return self.path
+
+
 def write_episodes(
     path: str | os.PathLike,
     episodes: list[dict[str, np.ndarray]],
 ) -> Path:
     """Write episodes ``{"camera0_rgb" (T,S,S,3) uint8, "T_task_tcp" (T,4,4), "gripper_width" (T,)}``,
     with the expert's commands when every episode also has ``"commanded_T_task_tcp" (T,4,4)`` and
-    ``"commanded_gripper_width" (T,)``.
+    ``"commanded_gripper_width" (T,)`` (:class:`DatasetWriter`, all at once).
 
     A path ending in ``.zip`` is written as a zarr zip store, anything else as a directory.
     """
-    path = Path(path)
     has_commands = [("commanded_T_task_tcp" in ep) for ep in episodes]
     if any(has_commands) and not all(has_commands):
         raise ValueError("either every episode has the expert's commands or none does")
-    commanded = bool(episodes) and all(has_commands)
-    store = zarr.ZipStore(str(path), mode="w") if path.suffix == ".zip" else zarr.DirectoryStore(str(path))
-    try:
-        root = zarr.group(store=store, overwrite=True)
-        cols: dict[str, list[np.ndarray]] = {k: [] for k in (*DATA_KEYS, *(COMMAND_KEYS if commanded else ()))}
-        ends = []
-        n = 0
+    with DatasetWriter(path) as writer:
         for ep in episodes:
-            T = np.asarray(ep["T_task_tcp"], dtype=np.float64)
-            pos, rotvec = T[:, :3, 3], geo.matrix_to_rotvec(T[:, :3, :3])
-            pose = np.concatenate([pos, rotvec], axis=-1)
-            cols["camera0_rgb"].append(np.asarray(ep["camera0_rgb"], dtype=np.uint8))
-            cols["robot0_eef_pos"].append(pos)
-            cols["robot0_eef_rot_axis_angle"].append(rotvec)
-            cols["robot0_gripper_width"].append(np.asarray(ep["gripper_width"]).reshape(-1, 1))
-            cols["robot0_demo_start_pose"].append(np.repeat(pose[:1], len(T), axis=0))
-            cols["robot0_demo_end_pose"].append(np.repeat(pose[-1:], len(T), axis=0))
-            if commanded:
-                C = np.asarray(ep["commanded_T_task_tcp"], dtype=np.float64)
-                cols["commanded_eef_pos"].append(C[:, :3, 3])
-                cols["commanded_eef_rot_axis_angle"].append(geo.matrix_to_rotvec(C[:, :3, :3]))
-                cols["commanded_gripper_width"].append(np.asarray(ep["commanded_gripper_width"]).reshape(-1, 1))
-            n += len(T)
-            ends.append(n)
-        meta = root.create_group("meta")
-        meta.array("episode_ends", np.array(ends, dtype=np.int64), compressor=COMPRESSOR)
-        data = root.create_group("data")
-        for key, parts in cols.items():
-            arr = np.concatenate(parts)
-            arr = arr if key == "camera0_rgb" else arr.astype(np.float32)
-            chunks = (1, *arr.shape[1:]) if key == "camera0_rgb" else (min(len(arr), 4096), *arr.shape[1:])
-            data.array(key, arr, chunks=chunks, compressor=COMPRESSOR)
-    finally:
-        store.close()
-    return path
+            writer.append(ep)
+    return Path(path)
 
 
 @dataclass

@@ -14,7 +14,14 @@ from core.interfaces.policy import ObservationSpec, TrajectoryPolicy
 from core.trajectory import Trajectory
 from core.values import Observation
 from policies.umi_diffusion.action import decode_poses
-from policies.umi_diffusion.dataset import COMMAND_KEYS, concatenate, make_sample, open_dataset, write_episodes
+from policies.umi_diffusion.dataset import (
+    COMMAND_KEYS,
+    DatasetWriter,
+    concatenate,
+    make_sample,
+    open_dataset,
+    write_episodes,
+)
 from policies.umi_diffusion.expert_commands import CommandRecorder, ShadowedPolicy
 from policies.umi_diffusion.fixtures import fixture_spec
 from policies.umi_diffusion.train import train_policy
@@ -141,3 +148,25 @@ def test_encoder_from_needs_no_pretraining_and_a_fitting_checkpoint(tmp_path):
     with pytest.raises(ConfigError, match="does not fit this policy"):
         train_policy(data, tmp_path / "x.ckpt", steps=1, size="tiny",
                      encoder_from="policies/umi_diffusion/assets/cup_small.ckpt", log=None)  # fmt: skip
+
+
+@pytest.mark.parametrize("name", ["stream.zarr", "stream.zarr.zip"])
+def test_the_writer_appends_episodes_and_a_directory_is_readable_after_each(tmp_path, name):
+    """What ``collect`` relies on: one episode in memory at a time; an interrupted directory
+    dataset holds every episode appended so far; a zip store is packed on close."""
+    path = tmp_path / name
+    episodes = [_episode(n=40), _episode(n=25, offset=0.1), _episode(n=31, offset=0.2)]
+    with DatasetWriter(path) as writer:
+        for k, ep in enumerate(episodes):
+            writer.append(ep)
+            if not writer.zipped:
+                partial = open_dataset(path)
+                assert partial.episode_ends.tolist() == np.cumsum([len(e["gripper_width"]) for e in episodes[: k + 1]]).tolist()
+        with pytest.raises(ValueError, match="every episode"):
+            writer.append(_episode(commanded=False))
+    assert writer.frames == 96 and len(writer) == 3
+    ds = open_dataset(path)
+    assert ds.episode_ends.tolist() == [40, 65, 96]
+    np.testing.assert_allclose(ds.commanded_T_task_tcp[40:65], episodes[1]["commanded_T_task_tcp"], atol=1e-6)
+    np.testing.assert_allclose(ds.T_task_start[65], episodes[2]["T_task_tcp"][0], atol=1e-6)
+    assert not list(tmp_path.glob("*.partial"))
