@@ -89,3 +89,19 @@ def test_a_placed_recording_is_tracked_where_the_task_has_it(tmp_path):
 def test_unknown_set_is_refused():
     with pytest.raises(ValueError, match="random, pushing or file:PATH"):
         ev.trajectory_set("spiral", 1, 1.0, np.eye(4), 0)
+
+
+def test_controller_options_reach_the_plugin_and_bad_ones_are_refused(tmp_path, capsys):
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    ev.add_arguments(parser)
+    hold = tmp_path / "hold.npz"
+    np.savez(hold, ee_pos=np.zeros((300, 3)), ee_axis_angle=np.zeros((300, 3)), frequency_hz=np.array(200.0))
+    base = ["--sets", f"file:{hold}", "--episodes", "1", "--duration", "0.2"]
+    assert ev.run(parser.parse_args([*base, "--controller-options", '{"tcp_max_speed_m_s": 3.0}'])) == 0
+    assert '{"tcp_max_speed_m_s": 3.0}' in capsys.readouterr().out
+    with pytest.raises(ConfigError, match="JSON object"):
+        ev.run(parser.parse_args([*base, "--controller-options", "[3.0]"]))
+    with pytest.raises(ConfigError, match="tcp_max_speed_typo"):
+        ev.run(parser.parse_args([*base, "--controller-options", '{"tcp_max_speed_typo": 3.0}']))
