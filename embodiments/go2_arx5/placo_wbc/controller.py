@@ -3,8 +3,8 @@
 Each :meth:`PlacoWbc.step`:
 
 1. checks the robot state (finite, not fallen: base height and tilt limits);
-2. estimates the base pose in the IK world ``W`` by leg odometry
-   (:class:`~.estimator.LegOdometry`) and places the task frame there with the odometry
+2. estimates the base pose in the IK world ``W`` by leg odometry, its tilt corrected by the IMU
+   (:class:`~.estimator.LegOdometry`), and places the task frame there with the odometry
    reading of the same instant (``T_W_task = T_W_base(stamp) @ inv(T_task_base)``);
 3. takes the preview target nearest to ``now + motor_delay_s`` (the command it sends acts
    only after the motor delay), checks it (finite, no jump over ``max_target_jump_m``) and
@@ -77,7 +77,7 @@ class PlacoWbc(Controller):
         self.model = embodiment.pinocchio_model()
         self.data = self.model.createData()
         self.foot_ids = [self.model.getFrameId(f) for f in embodiment.foot_frames]
-        self.leg_odometry = LegOdometry(self.model, embodiment.foot_frames)
+        self.leg_odometry = LegOdometry(self.model, embodiment.foot_frames, o.imu_tilt_time_constant_s)
         T_floor_base = embodiment.standing_base_transform()
         feet_floor = geo.transform_points(T_floor_base, foot_positions_in_base(self.model, self.q_default))
         com_floor = pin.centerOfMass(self.model, self.data, pm.configuration(T_floor_base, self.q_default))
@@ -135,7 +135,8 @@ class PlacoWbc(Controller):
             return self._damped_hold(state, self._fallen)
         if self._stand_up is not None:
             return self._stand_up_step(state)
-        T_W_base = self.leg_odometry.update(state.t, state.q, self.gait.anchors, self.gait.stance)
+        T_W_base = self.leg_odometry.update(state.t, state.q, self.gait.anchors, self.gait.stance,
+                                            state.gravity_base if o.imu_tilt else None)  # fmt: skip
         del T_W_base  # recorded for the odometry-stamp lookup below
 
         reason = safety.check_odometry(odometry) or safety.check_preview(preview)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -20,6 +21,10 @@ E = Go2Arx5()
 
 vectors = st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3).map(np.array)
 poses = st.tuples(vectors, vectors).map(lambda pv: geo.make_transform(geo.rotvec_to_matrix(pv[1] * 3.0), pv[0]))
+#: a standing base: any heading, tilted by at most 0.4 rad
+base_poses = st.tuples(vectors, st.floats(-np.pi, np.pi), st.floats(-0.4, 0.4), st.floats(-0.4, 0.4)).map(
+    lambda v: geo.make_transform(geo.yaw_rotation(v[1]) @ geo.rotvec_to_matrix([v[2], v[3], 0.0]), v[0])
+)
 
 
 @given(a=poses, b=poses, step=st.floats(0.001, 0.5), turn=st.floats(0.001, 1.0))
@@ -67,6 +72,61 @@ def test_leg_odometry_recovers_the_base_pose_from_the_stance_feet(T_W_base, q, d
     T = odo.update(1.0, q, anchors, stance)
     np.testing.assert_allclose(T, T_W_base, atol=1e-9)
     np.testing.assert_allclose(odo.at(0.9), T)
+
+
+def _feet_anchors(T_W_base, q):
+    model = E.pinocchio_model()
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, pm.configuration(T_W_base, q))
+    return model, np.array([data.oMf[model.getFrameId(f)].translation for f in E.foot_frames])
+
+
+def _down(R):
+    return R.T @ [0.0, 0.0, -1.0]  # gravity as an IMU on a base at R sees it
+
+
+@settings(max_examples=30)
+@given(T_W_base=base_poses, q=joint_configs, tilt=st.tuples(st.floats(-0.3, 0.3), st.floats(-0.3, 0.3)))
+def test_leg_odometry_takes_the_tilt_of_the_imu_with_time_constant_zero(T_W_base, q, tilt):
+    """Feet on their anchors and a consistent IMU: the exact pose. An IMU that reports another
+    tilt: that tilt, reached by the smallest tilt of the feet fit (about a horizontal axis),
+    with the stance feet's centroid on the anchors'."""
+    model, anchors = _feet_anchors(T_W_base, q)
+    stance = np.ones(4, dtype=bool)
+    odo = LegOdometry(model, E.foot_frames, imu_time_constant_s=0.0)
+    np.testing.assert_allclose(odo.update(1.0, q, anchors, stance, _down(T_W_base[:3, :3])), T_W_base, atol=1e-9)
+    R_imu = geo.rotvec_to_matrix([tilt[0], tilt[1], 0.0]) @ T_W_base[:3, :3]
+    T = odo.update(1.02, q, anchors, stance, _down(R_imu))
+    np.testing.assert_allclose(_down(T[:3, :3]), _down(R_imu), atol=1e-9)
+    correction = geo.matrix_to_rotvec(T[:3, :3] @ T_W_base[:3, :3].T)  # applied to the feet fit, in W
+    assert abs(correction[2]) < 1e-9  # a tilt about a horizontal axis: no turn of the heading
+    feet = geo.transform_points(T, odo.feet_in_base(q))
+    np.testing.assert_allclose(feet.mean(axis=0), anchors.mean(axis=0), atol=1e-9)
+
+
+def test_leg_odometry_high_passes_the_imu_correction():
+    """A tilt difference that appears at once is corrected at once; one that lasts fades with
+    the time constant (first order), back to the feet fit; reset forgets it."""
+    q = E.default_joint_positions()
+    T_W_base = E.standing_base_transform()
+    model, anchors = _feet_anchors(T_W_base, q)
+    stance = np.ones(4, dtype=bool)
+    odo = LegOdometry(model, E.foot_frames, imu_time_constant_s=0.5)
+    R_imu = geo.rotvec_to_matrix([0.1, 0.0, 0.0]) @ T_W_base[:3, :3]
+
+    def tilt_error(T):  # angle between the estimate's down and the feet fit's (= T_W_base's)
+        return float(np.arccos(np.clip(_down(T[:3, :3]) @ _down(T_W_base[:3, :3]), -1, 1)))
+
+    odo.update(0.0, q, anchors, stance, _down(T_W_base[:3, :3]))
+    first = odo.update(0.02, q, anchors, stance, _down(R_imu))
+    np.testing.assert_allclose(tilt_error(first), 0.1 * (1 - 0.02 / 0.5), rtol=1e-6)
+    for k in range(2, 51):
+        T = odo.update(0.02 * k, q, anchors, stance, _down(R_imu))
+    np.testing.assert_allclose(tilt_error(T), 0.1 * (1 - 0.02 / 0.5) ** 50, rtol=1e-3)  # 1 s: 13 %
+    odo.reset()
+    np.testing.assert_allclose(tilt_error(odo.update(2.0, q, anchors, stance, _down(R_imu))), 0.1, rtol=1e-6)
+    with pytest.raises(ValueError, match="imu_time_constant_s"):
+        LegOdometry(model, E.foot_frames, imu_time_constant_s=-1.0)
 
 
 @given(T_W_base=poses, T_task_base=poses)
