@@ -34,7 +34,7 @@ class PlacoWbcOptions(BaseModel):
     )
     imu_tilt: bool = Field(True, description="correct the leg odometry's base tilt with the IMU's gravity direction")
     imu_tilt_time_constant_s: float = Field(
-        1.0, ge=0.0, description="the IMU corrects tilt differences faster than this [s] (0: the IMU's tilt as it is)"
+        0.15, ge=0.0, description="the IMU corrects tilt differences faster than this [s] (0: the IMU's tilt as it is)"
     )
     tcp_max_speed_m_s: float = Field(1.0, gt=0.0, description="fastest the IK's TCP target may move [m/s]")
     tcp_max_angular_speed_rad_s: float = Field(4.0, gt=0.0, description="fastest the IK's TCP target may turn [rad/s]")

@@ -9,8 +9,10 @@ difference between the two passes through a first-order high-pass filter. A foot
 lifts in a fast motion tilts the feet fit at once, and the IMU sets that right; a lasting
 difference (feet sinking unevenly into the floor) is left to the feet fit, which is what the
 IK's kinematics assume. Tracking the recorded toss swings, the robot tipped over after 5 of 50
-throws with the feet fit alone and after 1 with the correction; with the IMU's tilt taken
-as it is (time constant 0) also after 1, but standing still the TCP was 0.27 cm further off.
+throws with the feet fit alone and after 1 with the correction (time constants 0.15, 0.3 and
+1 s alike); with the IMU's tilt taken as it is (time constant 0) also after 1, but standing
+still the TCP was 0.27 cm further off. The scripted cup on the Go2 + ARX5 succeeded 46, 44 and
+45 times in 50 without the correction and with 1 s and 0.15 s; the toss 26, 31 and 27 times.
 
 Task frame: odometry reports ``T_task_base`` measured at ``stamp``; with the base pose in ``W``
 at that same time (from a short history of the estimate), ``T_W_task = T_W_base(stamp) @
@@ -36,7 +38,7 @@ HISTORY_S = 1.0  # s of base estimates kept for latency lookups
 class LegOdometry:
     """Base pose in ``W`` from measured joints and the stance-foot anchors."""
 
-    def __init__(self, model: pin.Model, foot_frames: tuple[str, ...], imu_time_constant_s: float = 1.0) -> None:
+    def __init__(self, model: pin.Model, foot_frames: tuple[str, ...], imu_time_constant_s: float = 0.15) -> None:
         if imu_time_constant_s < 0.0:
             raise ValueError(f"imu_time_constant_s must be >= 0, got {imu_time_constant_s}")
         self.imu_time_constant_s = imu_time_constant_s
