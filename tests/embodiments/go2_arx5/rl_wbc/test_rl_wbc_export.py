@@ -151,3 +151,13 @@ def test_shipped_policy_loads_with_the_default_options():
     assert c.policy.spec.trained["config"] == "cpu_small"
     assert c.rate_hz == 50.0 and c.layout == ObservationLayout()
     assert SHIPPED_POLICY.stat().st_size < 200_000
+
+
+def test_the_policy_trained_with_umi_trajectories_ships_beside_its_config():
+    assets = SHIPPED_POLICY.parent
+    path = assets / "cpu_small_umi_policy.npz"
+    c = RlWbc(RlWbcOptions(policy=path), embodiment=EMB)
+    assert c.policy.spec.trained["config"] == "cpu_small_umi"
+    assert c.layout == ObservationLayout() and path.stat().st_size < 200_000
+    training_config = assets.parent / "training" / "configs" / "cpu_small_umi.toml"
+    assert (assets / "cpu_small_umi.toml").read_text() == training_config.read_text()
