@@ -143,10 +143,7 @@ def trajectory_set(name: str, count: int, duration_s: float, T_start: np.ndarray
     elif name == "pushing":
         items = [samplers.pushing_trajectory(rng, PushingRecipe(duration_s=duration_s), T_start) for _ in range(count)]
     elif name.startswith("file:"):
-        recorded = samplers.load_recorded(name[5:])
-        T_task_stance = samplers.recorded_stance(name[5:])
-        placement = {} if T_task_stance is None else {"T_task_stance": T_task_stance, "T_world_stance": T_world_stance}
-        items = [samplers.anchor_recorded(p, q, T_start, 1.0, **placement) for p, q in recorded]
+        items = samplers.placed_recordings(name[5:], T_start, 1.0, T_world_stance)
         items = [items[i % len(items)] for i in range(count)]
     else:
         raise ValueError(f"unknown trajectory set {name!r}; use random, pushing or file:PATH")

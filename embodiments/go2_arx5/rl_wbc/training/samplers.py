@@ -195,6 +195,18 @@ def anchor_recorded(
     return np.concatenate([p_in[:-1], pos]), np.concatenate([q_in[:-1], quat])
 
 
+def placed_recordings(
+    path: str | Path, T_start: np.ndarray, lead_in_s: float, T_world_stance: np.ndarray | None
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Every trajectory of a recorded file, placed by :func:`anchor_recorded` (by the file's
+    ``T_task_stance`` and ``T_world_stance`` when the file has one) with its lead-in."""
+    T_task_stance = recorded_stance(path)
+    if T_task_stance is not None and T_world_stance is None:
+        raise ValueError(f"{path} is placed by its stance: pass the floor frame under the robot (T_world_stance)")
+    placement = {} if T_task_stance is None else {"T_task_stance": T_task_stance, "T_world_stance": T_world_stance}
+    return [anchor_recorded(p, q, T_start, lead_in_s, **placement) for p, q in load_recorded(path)]
+
+
 def build_bank(cfg: TrajectoryConfig, T_start: np.ndarray, T_world_stance: np.ndarray) -> TrajectoryBank:
     """All enabled sources in one bank (reproducible from ``cfg.seed``); ``T_start`` is the
     robot's start TCP pose, ``T_world_stance`` the floor frame under it (for placed recordings)."""
@@ -207,9 +219,7 @@ def build_bank(cfg: TrajectoryConfig, T_start: np.ndarray, T_world_stance: np.nd
         items.append(pushing_trajectory(rng, cfg.pushing, T_start))
         sources.append("pushing")
     if cfg.umi.path is not None:
-        T_task_stance = recorded_stance(cfg.umi.path)
-        placement = {} if T_task_stance is None else {"T_task_stance": T_task_stance, "T_world_stance": T_world_stance}
-        for p, q in load_recorded(cfg.umi.path):
-            items.append(anchor_recorded(p, q, T_start, cfg.umi.lead_in_s, **placement))
-            sources.append("umi")
+        recorded = placed_recordings(cfg.umi.path, T_start, cfg.umi.lead_in_s, T_world_stance)
+        items.extend(recorded)
+        sources.extend(["umi"] * len(recorded))
     return TrajectoryBank.from_list(items, sources)
