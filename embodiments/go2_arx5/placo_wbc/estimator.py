@@ -22,8 +22,10 @@ inv(T_task_base)``. Targets in the task frame then map into the IK world as
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
+import mujoco
 import numpy as np
 import pinocchio as pin
 import placo
@@ -78,19 +80,27 @@ class LegOdometry:
         return T
 
     def _imu_corrected(self, t: float, R_feet: np.ndarray, gravity_base: np.ndarray) -> np.ndarray:
-        """``R_W_base`` of the feet fit with the high-passed tilt difference to the IMU applied."""
-        down_imu = R_feet @ (gravity_base / np.linalg.norm(gravity_base))  # the IMU's down, in W per the fit
-        axis = np.cross(down_imu, [0.0, 0.0, -1.0])
-        s = np.linalg.norm(axis)
-        angle = np.arctan2(s, -down_imu[2])
-        difference = axis * (angle / s) if s > 1e-12 else np.zeros(3)  # turns the fit's tilt into the IMU's
+        """``R_W_base`` of the feet fit with the high-passed tilt difference to the IMU applied
+        (scalar arithmetic: this runs in every 50 Hz control step)."""
+        down = R_feet @ gravity_base  # the IMU's down in W as the feet fit has the base (any length)
+        # the rotation turning the fit's tilt into the IMU's: about the horizontal axis down x (0, 0, -1)
+        s = math.hypot(down[0], down[1])
+        angle = math.atan2(s, -down[2])
+        difference = np.array([-down[1], down[0], 0.0]) * (angle / s) if s > 1e-12 else np.zeros(3)
         dt = 0.0 if self._last_t is None else max(0.0, t - self._last_t)
         self._last_t = t
         tau = self.imu_time_constant_s
         if tau > 0.0:
             self._tilt_bias += min(1.0, dt / tau) * (difference - self._tilt_bias)
             difference = difference - self._tilt_bias
-        return geo.rotvec_to_matrix(difference) @ R_feet
+        theta = math.sqrt(difference @ difference)
+        if theta < 1e-12:
+            return R_feet
+        quat = np.empty(4)
+        mujoco.mju_axisAngle2Quat(quat, difference / theta, theta)
+        R = np.empty(9)
+        mujoco.mju_quat2Mat(R, quat)
+        return R.reshape(3, 3) @ R_feet
 
     def at(self, t: float) -> np.ndarray:
         """The recorded estimate nearest in time to ``t`` (the oldest one if ``t`` is older)."""
