@@ -9,6 +9,8 @@ floor frame's origin.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
@@ -34,14 +36,23 @@ def standing_base_transform(model: pin.Model, q_joints: np.ndarray) -> np.ndarra
     return geo.make_transform(rotation_to_vertical(n), np.array([0.0, 0.0, dist + desc.FOOT_RADIUS]))
 
 
+def tilt_to_vertical(up: np.ndarray) -> np.ndarray:
+    """Rotation vector ``(3,)`` [rad] of the smallest rotation taking the direction ``up`` (any
+    length) to ``(0, 0, 1)``: about the horizontal axis ``up x z``. Zero for ``up`` along +z or
+    -z (see :func:`rotation_to_vertical` for the latter). Scalar arithmetic: the 50 Hz leg
+    odometry calls it."""
+    s = math.hypot(up[0], up[1])
+    if s < 1e-12:
+        return np.zeros(3)
+    return np.array([up[1], -up[0], 0.0]) * (math.atan2(s, up[2]) / s)
+
+
 def rotation_to_vertical(up: np.ndarray) -> np.ndarray:
     """The smallest rotation ``R`` (no yaw about the result) with ``R @ up = (0, 0, 1)``."""
     up = np.asarray(up, float) / np.linalg.norm(up)
-    axis = np.cross(up, [0.0, 0.0, 1.0])
-    s = np.linalg.norm(axis)
-    if s < 1e-12:
+    if math.hypot(up[0], up[1]) < 1e-12:
         return np.eye(3) if up[2] > 0.0 else geo.rotvec_to_matrix([np.pi, 0.0, 0.0])
-    return geo.rotvec_to_matrix(axis / s * np.arctan2(s, up[2]))
+    return geo.rotvec_to_matrix(tilt_to_vertical(up))
 
 
 def floor_frame(T_ref_base: np.ndarray, base_height: float) -> np.ndarray:

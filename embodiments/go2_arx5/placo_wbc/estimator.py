@@ -32,7 +32,7 @@ import placo
 
 from core import geometry as geo
 from embodiments.go2_arx5 import pinocchio_model as pm
-from embodiments.go2_arx5.stance import rotation_to_vertical
+from embodiments.go2_arx5.stance import rotation_to_vertical, tilt_to_vertical
 
 HISTORY_S = 1.0  # s of base estimates kept for latency lookups
 
@@ -82,11 +82,9 @@ class LegOdometry:
     def _imu_corrected(self, t: float, R_feet: np.ndarray, gravity_base: np.ndarray) -> np.ndarray:
         """``R_W_base`` of the feet fit with the high-passed tilt difference to the IMU applied
         (scalar arithmetic: this runs in every 50 Hz control step)."""
-        down = R_feet @ gravity_base  # the IMU's down in W as the feet fit has the base (any length)
-        # the rotation turning the fit's tilt into the IMU's: about the horizontal axis down x (0, 0, -1)
-        s = math.hypot(down[0], down[1])
-        angle = math.atan2(s, -down[2])
-        difference = np.array([-down[1], down[0], 0.0]) * (angle / s) if s > 1e-12 else np.zeros(3)
+        # the rotation turning the fit's tilt into the IMU's: the IMU's up, in W as the fit has the
+        # base, turned to vertical
+        difference = tilt_to_vertical(-(R_feet @ gravity_base))
         dt = 0.0 if self._last_t is None else max(0.0, t - self._last_t)
         self._last_t = t
         tau = self.imu_time_constant_s
