@@ -5,7 +5,9 @@ front of its default TCP; only ``controller.step`` is timed (physics, state read
 preview sampling are not). Baseline measured in the same run: one bare pinocchio forward
 kinematics call (``framesForwardKinematics``) on the same model and configurations.
 
-Run: ``python benchmarks/wbc_step.py [--steps N]``. Prints median and p99 [us] and the ratio
+Run: ``python benchmarks/wbc_step.py [--steps N] [--options JSON]`` (``--options``: controller
+options, for example ``'{"self_collision": false}'`` to time without the self-collision
+constraint). Prints median and p99 [us] and the ratio
 of the controller's median to the baseline's. Target: median <= 1 ms.
 """
 
@@ -16,9 +18,11 @@ import time
 
 import numpy as np
 import pinocchio as pin
+from pydantic import ValidationError
 
 from core.values import OdometryReading, PreviewTargets
 from embodiments.go2_arx5.floor import floor_scene
+from embodiments.go2_arx5.placo_wbc.config import PlacoWbcOptions
 from embodiments.go2_arx5.placo_wbc.controller import PlacoWbc
 
 RADIUS_M = 0.1
@@ -28,10 +32,15 @@ PERIOD_S = 4.0
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=1000, help="controller steps to time (50 Hz)")
+    parser.add_argument("--options", default="{}", help="placo_wbc options as a JSON object (default: none)")
     args = parser.parse_args()
+    try:
+        options = PlacoWbcOptions.model_validate_json(args.options)
+    except ValidationError as exc:
+        raise SystemExit(f"--options: {exc}") from None
 
     scene = floor_scene()
-    controller = PlacoWbc(embodiment=scene.embodiment)
+    controller = PlacoWbc(options, embodiment=scene.embodiment)
     T0 = scene.actuator.T_world_tcp()
 
     def target(t: float) -> np.ndarray:
@@ -74,6 +83,7 @@ def main() -> None:
     fk_us = np.array(fk_s) * 1e6
     med, p99 = np.median(step_us), np.percentile(step_us, 99)
     fk_med = np.median(fk_us)
+    print(f"options: {args.options}")
     print(f"placo_wbc step: median {med:.1f} us, p99 {p99:.1f} us over {len(step_us)} steps (target <= 1000 us)")
     print(f"baseline pinocchio framesForwardKinematics: median {fk_med:.2f} us")
     print(f"ratio step / FK (medians): {med / fk_med:.0f}x")

@@ -131,6 +131,13 @@ def rpy_to_matrix(rpy: tuple[float, float, float]) -> np.ndarray:
     return geo.rotvec_to_matrix([0.0, 0.0, y]) @ geo.rotvec_to_matrix([0.0, p, 0.0]) @ geo.rotvec_to_matrix([r, 0.0, 0.0])
 
 
+def matrix_to_rpy(R: np.ndarray) -> tuple[float, float, float]:
+    """Inverse of :func:`rpy_to_matrix` (pitch in [-pi/2, pi/2]) [rad]."""
+    R = np.asarray(R, dtype=np.float64)
+    pitch = np.arctan2(-R[2, 0], np.hypot(R[2, 1], R[2, 2]))
+    return float(np.arctan2(R[2, 1], R[2, 2])), float(pitch), float(np.arctan2(R[1, 0], R[0, 0]))
+
+
 _X, _Y, _Z = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
 _ZERO = (0.0, 0.0, 0.0)
 
@@ -263,6 +270,30 @@ def gripper_inertial() -> Inertial:
         R = data.ximat[b].reshape(3, 3)
         parts.append(Inertial(float(model.body_mass[b]), data.xipos[b].copy(), R @ np.diag(model.body_inertia[b]) @ R.T))
     return inr.combine(parts)
+
+
+@functools.cache
+def gripper_geoms() -> tuple[Geom, ...]:
+    """The shared UMI gripper's colliding boxes in the TCP frame, fingers fully open (the
+    widest the gripper gets): read from that same gripper geometry, as :func:`gripper_inertial`
+    is, so that kinematic models (the IK's self-collision check) see what MuJoCo collides."""
+    spec = mujoco.MjSpec()
+    mount = spec.worldbody.add_body(name="mount")
+    add_umi_gripper(spec, mount, np.eye(4), with_actuator=False)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    for side in ("finger_left", "finger_right"):
+        data.qpos[model.joint(side).qposadr[0]] = model.jnt_range[model.joint(side).id, 1]
+    mujoco.mj_forward(model, data)
+    geoms = []
+    for g in range(model.ngeom):
+        if model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0:
+            continue  # visual only (the camera housing)
+        if model.geom_type[g] != mujoco.mjtGeom.mjGEOM_BOX or not np.allclose(data.geom_xmat[g], np.eye(3).ravel()):
+            raise ValueError(f"gripper geom {model.geom(g).name!r} is not an axis-aligned box")
+        size, pos = (float(v) for v in model.geom_size[g]), (float(v) for v in data.geom_xpos[g])
+        geoms.append(Geom(model.geom(g).name, "box", tuple(size), tuple(pos)))
+    return tuple(geoms)
 
 
 @functools.cache

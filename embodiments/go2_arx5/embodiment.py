@@ -10,6 +10,7 @@ the default pose it sits at about (0.390, 0.001, 0.439) m in the base frame. The
 from __future__ import annotations
 
 import functools
+from collections.abc import Collection
 
 import mujoco
 import numpy as np
@@ -89,9 +90,10 @@ class Go2Arx5(Embodiment):
         """A copy of the pinocchio model (free-flyer root, controller joint order)."""
         return pin.Model(_pinocchio_model())
 
-    def urdf_string(self) -> str:
-        """URDF text of the robot (no meshes), for placo."""
-        return urdf.urdf_string()
+    def urdf_string(self, collision_links: Collection[str] = ()) -> str:
+        """URDF text of the robot (no meshes), for placo, with the collision primitives of
+        ``collision_links`` (:mod:`.urdf`)."""
+        return urdf.urdf_string(collision_links)
 
 
 @functools.cache

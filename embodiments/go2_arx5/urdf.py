@@ -3,13 +3,20 @@
 placo loads robots from URDF; this text is generated, never stored, so it cannot drift from
 the MuJoCo and pinocchio models. Links and joints carry the description's names; fixed links
 hang on joints named ``<link>_fixed``. Joint ``limit`` uses the datasheet effort and the URDF
-velocity. No visual or collision elements (collisions are MuJoCo's business).
+velocity. No visual elements. The links named in ``collision_links`` carry their description
+primitives as ``collision`` elements (the ``tcp`` link: the UMI gripper's boxes, fingers open),
+for a kinematic self-collision check; URDF has no capsule, so a capsule becomes a cylinder
+between its end points and a sphere at each end (the same solid). Collision elements are named
+after the MuJoCo geoms, with ``_end0`` / ``_end1`` for a capsule's spheres.
 """
 
 from __future__ import annotations
 
+from collections.abc import Collection
+
 import numpy as np
 
+from core import geometry as geo
 from embodiments.go2_arx5 import description as desc
 from embodiments.go2_arx5.inertia import Inertial
 
@@ -28,11 +35,53 @@ def _inertial(inertial: Inertial) -> str:
     )
 
 
-def urdf_string() -> str:
-    """The robot as URDF text, root link ``base`` (the floating base is added by the loader)."""
+#: rotation taking a URDF cylinder's z axis onto the description's cylinder axis (x, y, z)
+_CYLINDER_RPY = {0: (0.0, np.pi / 2, 0.0), 1: (np.pi / 2, 0.0, 0.0), 2: (0.0, 0.0, 0.0)}
+
+
+def _collision(name: str, xyz, rpy, geometry: str) -> str:
+    return (
+        f'    <collision name="{name}">\n      <origin xyz="{_f(xyz)}" rpy="{_f(rpy)}"/>\n'
+        f"      <geometry>{geometry}</geometry>\n    </collision>\n"
+    )
+
+
+def _collisions(g: desc.Geom) -> str:
+    if g.kind == "box":
+        return _collision(g.name, g.pos, (0, 0, 0), f'<box size="{_f(2 * np.asarray(g.size))}"/>')
+    if g.kind == "sphere":
+        return _collision(g.name, g.pos, (0, 0, 0), f'<sphere radius="{_f(g.size[0])}"/>')
+    if g.kind == "cylinder":
+        shape = f'<cylinder radius="{_f(g.size[0])}" length="{_f(2 * g.size[1])}"/>'
+        return _collision(g.name, g.pos, _CYLINDER_RPY[g.axis], shape)
+    a, b = np.asarray(g.fromto[:3], float), np.asarray(g.fromto[3:], float)
+    axis = (b - a) / np.linalg.norm(b - a)
+    z = np.array([0.0, 0.0, 1.0])
+    turn = np.cross(z, axis)
+    angle = np.arctan2(np.linalg.norm(turn), axis @ z)
+    R = (
+        geo.rotvec_to_matrix(turn / np.linalg.norm(turn) * angle)
+        if np.linalg.norm(turn) > 1e-12
+        else (np.eye(3) if axis @ z > 0 else np.diag([1.0, -1.0, -1.0]))
+    )
+    radius = g.size[0]
+    shape = f'<cylinder radius="{_f(radius)}" length="{_f(np.linalg.norm(b - a))}"/>'
+    ends = "".join(_collision(f"{g.name}_end{i}", p, (0, 0, 0), f'<sphere radius="{_f(radius)}"/>') for i, p in enumerate((a, b)))
+    return _collision(g.name, 0.5 * (a + b), desc.matrix_to_rpy(R), shape) + ends
+
+
+def urdf_string(collision_links: Collection[str] = ()) -> str:
+    """The robot as URDF text, root link ``base`` (the floating base is added by the loader),
+    with collision primitives on ``collision_links`` (module docstring)."""
+    names = {link.name for link in desc.robot_links()}
+    unknown = sorted(set(collision_links) - names)
+    if unknown:
+        raise ValueError(f"no links {unknown} in the go2_arx5 description; links: {sorted(names)}")
     out = ['<?xml version="1.0"?>\n<robot name="go2_arx5">\n']
     for link in desc.robot_links():
-        out.append(f'  <link name="{link.name}">\n{_inertial(link.inertial)}  </link>\n')
+        geoms = (desc.gripper_geoms() if link.gripper else link.geoms) if link.name in collision_links else ()
+        body = "".join(_collisions(g) for g in geoms)
+        out.append(f'  <link name="{link.name}">\n{_inertial(link.inertial)}{body}  </link>\n')
         if link.parent is None:
             continue
         j = link.joint

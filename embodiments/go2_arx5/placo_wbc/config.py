@@ -36,6 +36,11 @@ class PlacoWbcOptions(BaseModel):
     imu_tilt_time_constant_s: float = Field(
         0.15, ge=0.0, description="the IMU corrects tilt differences faster than this [s] (0: the IMU's tilt as it is)"
     )
+    self_collision: bool = Field(True, description="keep the gripper and wrist off the trunk and front legs (IK constraint)")
+    self_collision_margin_m: float = Field(0.02, ge=0.0, description="closest the gripper and wrist may come to them [m]")
+    self_collision_trigger_m: float = Field(
+        0.06, gt=0.0, description="the self-collision constraint acts on pairs closer than this [m]"
+    )
     tcp_max_speed_m_s: float = Field(1.0, gt=0.0, description="fastest the IK's TCP target may move [m/s]")
     tcp_max_angular_speed_rad_s: float = Field(4.0, gt=0.0, description="fastest the IK's TCP target may turn [rad/s]")
     velocity_limit_scale: float = Field(

@@ -19,12 +19,23 @@ base position, base quaternion **xyzw**, 18 joints in the controller order); eac
   the CoM to where the default pose has it over the feet (over the three remaining feet
   before and during a swing), so an extended arm is counterbalanced by the body;
 * joint position limits and joint velocity limits over the step ``dt`` (arm:
-  ``velocity_limit_scale`` of the ARX5 hardware limits; legs: ``leg_velocity_limit_rad_s``).
+  ``velocity_limit_scale`` of the ARX5 hardware limits; legs: ``leg_velocity_limit_rad_s``);
+* with ``self_collision``, a **hard** constraint keeping the gripper and ``link6`` at least
+  ``self_collision_margin_m`` from the trunk and the front legs (:data:`SELF_COLLISION_PAIRS`,
+  the description's primitives; rows enter the QP below ``self_collision_trigger_m``).
 
 An infeasible QP raises :class:`core.errors.SafetyError`; the controller turns it into a hold.
 """
 
 from __future__ import annotations
+
+import contextlib
+import json
+import os
+import sys
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 import placo
@@ -34,6 +45,42 @@ from embodiments.go2_arx5.embodiment import Go2Arx5
 from embodiments.go2_arx5.placo_wbc.config import PlacoWbcOptions
 
 GRAVITY = 9.81  # m/s^2
+#: links the hand may not touch: (moving, obstacles) link names of the description
+SELF_COLLISION_PAIRS = (
+    ("tcp", "link6"),
+    ("base", "FL_hip", "FR_hip", "FL_thigh", "FR_thigh", "FL_calf", "FR_calf"),
+)
+
+
+@contextlib.contextmanager
+def _quiet_stderr() -> Iterator[None]:
+    """Silence C++ writes to stderr (placo lists the overlaps of adjacent links, such as a thigh
+    and its calf at the knee, in the neutral pose when it loads collision geometry; those pairs
+    are never checked). Python exceptions still propagate."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
+def _robot(embodiment: Go2Arx5, self_collision: bool) -> placo.RobotWrapper:
+    """placo's robot from the embodiment's URDF; with ``self_collision``, collision geometry on
+    the links of :data:`SELF_COLLISION_PAIRS` and those pairs (only) enabled."""
+    if not self_collision:
+        return placo.RobotWrapper("", placo.Flags.ignore_collisions, embodiment.urdf_string())
+    moving, obstacles = SELF_COLLISION_PAIRS
+    with _quiet_stderr():
+        robot = placo.RobotWrapper("", 0, embodiment.urdf_string((*moving, *obstacles)))
+    with tempfile.TemporaryDirectory() as tmp:  # placo reads the pairs from a JSON file
+        path = Path(tmp) / "collision_pairs.json"
+        path.write_text(json.dumps([[a, b] for a in moving for b in obstacles]))
+        robot.load_collision_pairs(str(path))
+    return robot
 
 
 def clockwise(points: np.ndarray) -> list[np.ndarray]:
@@ -50,7 +97,7 @@ class WholeBodyIK:
     def __init__(self, embodiment: Go2Arx5, options: PlacoWbcOptions) -> None:
         self.embodiment = embodiment
         self.options = options
-        self.robot = placo.RobotWrapper("", placo.Flags.ignore_collisions, embodiment.urdf_string())
+        self.robot = _robot(embodiment, options.self_collision)
         n_legs = 12
         limits = embodiment.velocity_limits * options.velocity_limit_scale
         limits[:n_legs] = np.minimum(embodiment.velocity_limits[:n_legs], options.leg_velocity_limit_rad_s)
@@ -99,6 +146,11 @@ class WholeBodyIK:
         if options.com_dcm:  # future DCM = c + J dq (1 + 1 / (dt omega)) stays inside
             self.com.dcm = True
             self.com.omega = float(np.sqrt(GRAVITY / embodiment.nominal_base_height()))
+        if options.self_collision:
+            self.self_collision = solver.add_avoid_self_collisions_constraint()
+            self.self_collision.self_collisions_margin = options.self_collision_margin_m
+            self.self_collision.self_collisions_trigger = options.self_collision_trigger_m
+            self.self_collision.configure("self_collisions", "hard", 1.0)
         self.com_centre = solver.add_com_task(np.zeros(3))
         self.com_centre.mask.set_axises("xy")
         self.com_centre.configure("com_centre", "soft", max(options.com_centering_weight, 1e-12))

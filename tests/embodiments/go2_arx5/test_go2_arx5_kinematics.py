@@ -162,3 +162,54 @@ def test_nominal_base_height_puts_every_foot_on_the_floor():
         assert feet[f][2, 3] == pytest.approx(desc.FOOT_RADIUS, abs=1e-4), f
     assert E.nominal_base_height() == pytest.approx(T[2, 3])
     assert 0.30 < E.nominal_base_height() < 0.36
+
+
+COLLISION_LINKS = ("tcp", "link6", "base", "FR_hip", "FL_thigh", "FR_calf")
+_MJ_BODIES = {"tcp": ("gripper", "finger_left", "finger_right")}
+
+
+def _mujoco_link_distance(data: mujoco.MjData, a: str, b: str) -> float:
+    def geoms(link):
+        bodies = {MJ_MODEL.body(n).id for n in _MJ_BODIES.get(link, (link,))}
+        return [g for g in range(MJ_MODEL.ngeom) if MJ_MODEL.geom_bodyid[g] in bodies
+                and (MJ_MODEL.geom_contype[g] or MJ_MODEL.geom_conaffinity[g])]  # fmt: skip
+
+    return min(mujoco.mj_geomDistance(MJ_MODEL, data, i, j, 10.0, None) for i in geoms(a) for j in geoms(b))
+
+
+@settings(max_examples=25, deadline=None)
+@given(q=joint_configs, T_world_base=base_poses)
+def test_urdf_collision_primitives_are_mujocos_geoms(q, T_world_base):
+    """placo's distances (hpp-fcl on the URDF's collision elements) equal MuJoCo's own
+    geom distances on the simulated robot, fingers open, for every pair of links."""
+    robot = placo.RobotWrapper("", 0, E.urdf_string(COLLISION_LINKS))
+    robot.state.q = pm.configuration(T_world_base, q)
+    robot.update_kinematics()
+    names = [o.name.rsplit("_", 1)[0] for o in robot.collision_model.geometryObjects]
+    placo_min: dict[tuple[str, str], float] = {}
+    for d in robot.distances():
+        key = tuple(sorted((names[d.objA], names[d.objB])))
+        placo_min[key] = min(placo_min.get(key, np.inf), d.min_distance)
+    data = mujoco.MjData(MJ_MODEL)
+    adr = MJ_MODEL.joint(FREE_JOINT).qposadr[0]
+    data.qpos[adr : adr + 3], data.qpos[adr + 3 : adr + 7] = geo.transform_to_pose(T_world_base)
+    for name, value in zip(E.joint_names, q):
+        data.qpos[MJ_MODEL.joint(name).qposadr[0]] = value
+    for finger in ("finger_left", "finger_right"):
+        data.qpos[MJ_MODEL.joint(finger).qposadr[0]] = MJ_MODEL.jnt_range[MJ_MODEL.joint(finger).id, 1]
+    mujoco.mj_forward(MJ_MODEL, data)
+    checked = 0
+    for a in ("tcp", "link6"):
+        for b in ("base", "FR_hip", "FL_thigh", "FR_calf"):
+            mj = _mujoco_link_distance(data, a, b)
+            if mj > 0.0:  # separated: both report the same closest distance
+                assert placo_min[tuple(sorted((a, b)))] == pytest.approx(mj, abs=1e-3), (a, b)
+            else:  # penetrating: both report a contact (depths are computed differently)
+                assert placo_min[tuple(sorted((a, b)))] < 1e-3, (a, b)
+            checked += 1
+    assert checked == 8
+
+
+def test_urdf_refuses_unknown_collision_links():
+    with pytest.raises(ValueError, match="no links \\['hand'\\]"):
+        E.urdf_string(("tcp", "hand"))

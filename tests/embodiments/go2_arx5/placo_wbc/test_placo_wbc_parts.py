@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+import placo
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -14,7 +15,7 @@ from embodiments.go2_arx5.embodiment import Go2Arx5
 from embodiments.go2_arx5.placo_wbc.config import PlacoWbcOptions
 from embodiments.go2_arx5.placo_wbc.estimator import LegOdometry, level_rotation, task_in_world
 from embodiments.go2_arx5.placo_wbc.gait import feet_frame
-from embodiments.go2_arx5.placo_wbc.ik import WholeBodyIK, clockwise
+from embodiments.go2_arx5.placo_wbc.ik import SELF_COLLISION_PAIRS, WholeBodyIK, clockwise
 from embodiments.go2_arx5.placo_wbc.reference import rate_limited
 
 E = Go2Arx5()
@@ -191,3 +192,37 @@ def test_ik_com_constraint_is_hard():
     for _ in range(100):
         ik.solve()
     assert ik.com_world()[0] <= 0.05 - 0.03 + 1e-6  # front edge minus the margin
+
+
+def _hand_clearance(q: np.ndarray) -> float:
+    """Closest distance [m] of the gripper and link6 to the trunk and front legs at ``q``."""
+    moving, obstacles = SELF_COLLISION_PAIRS
+    robot = placo.RobotWrapper("", 0, E.urdf_string((*moving, *obstacles)))
+    robot.state.q = q
+    robot.update_kinematics()
+    link = [o.name.rsplit("_", 1)[0] for o in robot.collision_model.geometryObjects]
+    return min(d.min_distance for d in robot.distances() if {link[d.objA], link[d.objB]} & set(moving)
+               and {link[d.objA], link[d.objB]} & set(obstacles))  # fmt: skip
+
+
+@pytest.mark.parametrize("self_collision", [True, False])
+def test_ik_keeps_the_hand_off_the_body(self_collision):
+    """A TCP target on the front right hip: with the constraint the gripper stops at the
+    margin; without it the IK drives the gripper into the hip."""
+    options = PlacoWbcOptions(self_collision=self_collision)
+    ik = WholeBodyIK(E, options)
+    ik.set_configuration(pm.configuration(E.standing_base_transform(), E.default_joint_positions()))
+    feet = np.array([ik.frame(f)[:3, 3] for f in E.foot_frames])
+    ik.set_feet(feet)
+    ik.set_support(feet[:, :2], ik.com_world()[:2])
+    ik.set_base_reference(ik.frame("base"))
+    target = ik.frame("tcp")
+    target[:3, 3] = ik.frame("FR_hip")[:3, 3]
+    ik.set_tcp_target(target)
+    for _ in range(150):
+        ik.solve()
+    clearance = _hand_clearance(ik.q)
+    if self_collision:
+        assert clearance >= options.self_collision_margin_m - 1e-3
+    else:
+        assert clearance < 0.0
