@@ -294,7 +294,33 @@ def parse_training_config(raw: dict, source: str = "<config>") -> TrainingConfig
         raise ConfigError(f"{source}: invalid training config:\n" + "\n".join(lines)) from None
 
 
-def load_training_config(path: str | Path) -> TrainingConfig:
-    """Read and validate a TOML training config (nothing is built before this succeeds)."""
+def _merged(base: dict, override: dict) -> dict:
+    """``base`` with ``override``'s keys replacing its own, tables merged key by key."""
+    out = dict(base)
+    for key, value in override.items():
+        out[key] = _merged(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
+
+
+def resolved_training_table(path: str | Path, _chain: tuple[Path, ...] = ()) -> dict:
+    """The raw TOML table of a training config with ``extends`` applied: ``extends = "FILE"``
+    (relative to the config) names a config whose values this one starts from and overrides,
+    table by table, so that an ablation states only what it changes."""
+    path = Path(path)
     raw = read_toml(path, "training config", "see embodiments/go2_arx5/rl_wbc/training/configs/")
-    return parse_training_config(raw, str(path))
+    parent = raw.pop("extends", None)
+    if parent is None:
+        return raw
+    if not isinstance(parent, str):
+        raise ConfigError(f"{path}: extends must be a file name (a string), got {parent!r}")
+    parent_path = (path.parent / parent).resolve()
+    chain = (*_chain, path.resolve())
+    if parent_path in chain:
+        raise ConfigError(f"{path}: extends {parent!r} makes a cycle: " + " -> ".join(p.name for p in (*chain, parent_path)))
+    return _merged(resolved_training_table(parent_path, chain), raw)
+
+
+def load_training_config(path: str | Path) -> TrainingConfig:
+    """Read and validate a TOML training config, ``extends`` applied (nothing is built before
+    this succeeds)."""
+    return parse_training_config(resolved_training_table(path), str(path))

@@ -25,8 +25,9 @@ from rsl_rl.runners import OnPolicyRunner
 from rsl_rl.utils.logger import Logger
 
 from core.errors import CheckpointError, ConfigError
+from core.toml_file import read_toml, toml_text
 from embodiments.go2_arx5.rl_wbc.policy_file import save_policy
-from embodiments.go2_arx5.rl_wbc.training.config import TrainingConfig, load_training_config
+from embodiments.go2_arx5.rl_wbc.training.config import TrainingConfig, load_training_config, resolved_training_table
 from embodiments.go2_arx5.rl_wbc.training.env import WbcEnv
 from embodiments.go2_arx5.rl_wbc.training.evaluate import evaluate
 from embodiments.go2_arx5.rl_wbc.training.export import numpy_from_actor, policy_spec
@@ -97,6 +98,16 @@ def latest_checkpoint(log_dir: Path) -> Path | None:
     return max(found)[1] if found else None
 
 
+def write_resolved_config(config_path: str | Path, out: Path) -> None:
+    """Keep the run's config beside its checkpoints: the file itself, or, when it ``extends``
+    another, the resolved table (so the log dir alone reproduces the run)."""
+    table = resolved_training_table(config_path)
+    if "extends" not in read_toml(config_path, "training config"):
+        shutil.copyfile(config_path, out)
+        return
+    out.write_text(toml_text(table, header=f"{Path(config_path).name} with its extends chain resolved"))
+
+
 def train(config_path: str | Path, device: str = "cpu", resume: bool = False, log_dir: str | Path | None = None) -> Path:
     """Train (or resume) with ``config_path``; returns the exported ``policy.npz``."""
     config = load_training_config(config_path)
@@ -111,7 +122,7 @@ def train(config_path: str | Path, device: str = "cpu", resume: bool = False, lo
     torch.set_num_threads(config.runner.torch_threads)
     torch.manual_seed(config.runner.seed)
     log_dir.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(config_path, log_dir / "config.toml")
+    write_resolved_config(config_path, log_dir / "config.toml")
 
     env = WbcEnv(config, device=device)
     eval_cfg = config.model_copy(update={"env": config.env.model_copy(update={"episode_length_s": config.runner.eval_episode_s})})

@@ -75,3 +75,49 @@ def test_command_line_verbs_parse():
     args = parser.parse_args(["train-wbc", str(SMOKE), "--device", "cpu", "--resume", "--log-dir", "x"])
     assert (args.config, args.device, args.resume, args.log_dir) == (SMOKE, "cpu", True, Path("x"))
     assert parser.parse_args(["eval-wbc", "p.npz", str(SMOKE), "--episodes", "8"]).episodes == 8
+
+
+def test_extends_starts_from_the_parent_and_overrides_table_by_table(tmp_path):
+    child = tmp_path / "child.toml"
+    child.write_text(f'extends = "{SMOKE}"\nname = "child"\n[env]\npreview = false\n[runner]\nmax_iterations = 3\n')
+    base, config = load_training_config(SMOKE), load_training_config(child)
+    assert config.name == "child" and not config.env.preview and config.runner.max_iterations == 3
+    # the rest of each overridden table, and the tables not mentioned, are the parent's
+    assert config.env.num_envs == base.env.num_envs == 8 and config.runner.eval_envs == base.runner.eval_envs
+    assert config.ppo == base.ppo and config.trajectories == base.trajectories
+
+
+def test_extends_refuses_cycles_and_non_strings(tmp_path):
+    a, b = tmp_path / "a.toml", tmp_path / "b.toml"
+    a.write_text('extends = "b.toml"\nname = "a"\n')
+    b.write_text('extends = "a.toml"\nname = "b"\n')
+    with pytest.raises(ConfigError, match="cycle: a.toml -> b.toml -> a.toml"):
+        load_training_config(a)
+    a.write_text("extends = 3\n")
+    with pytest.raises(ConfigError, match="extends must be a file name"):
+        load_training_config(a)
+    a.write_text('extends = "missing.toml"\n')
+    with pytest.raises(ConfigError, match="missing.toml does not exist"):
+        load_training_config(a)
+
+
+def test_ablation_configs_change_only_their_switch():
+    umi = load_training_config(CONFIGS / "cpu_small_umi.toml")
+    for file, change in (
+        ("cpu_small_umi_no_preview.toml", {"preview": False}),
+        ("cpu_small_umi_body_frame.toml", {"target_frame": "body"}),
+    ):
+        config = load_training_config(CONFIGS / file)
+        assert config.env == umi.env.model_copy(update=change)
+        assert config.model_copy(update={"name": umi.name, "env": umi.env, "runner": umi.runner}) == umi
+        assert config.runner == umi.runner.model_copy(update={"max_iterations": 1000})
+
+
+def test_a_run_from_an_extending_config_keeps_the_resolved_config(tmp_path):
+    child = tmp_path / "child.toml"
+    child.write_text(f'extends = "{SMOKE}"\nname = "child"\n[env]\npreview = false\n')
+    log = tmp_path / "run"
+    train(child, log_dir=log)
+    kept = (log / "config.toml").read_text()
+    assert "extends" not in kept.replace("extends chain", "")
+    assert load_training_config(log / "config.toml") == load_training_config(child)
