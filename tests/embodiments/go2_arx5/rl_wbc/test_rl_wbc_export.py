@@ -15,7 +15,7 @@ from embodiments.go2_arx5.rl_wbc.config import SHIPPED_POLICY, RlWbcOptions
 from embodiments.go2_arx5.rl_wbc.controller import RlWbc
 from embodiments.go2_arx5.rl_wbc.observation import ObservationLayout
 from embodiments.go2_arx5.rl_wbc.policy_file import PolicySpec, load_policy, save_policy
-from embodiments.go2_arx5.rl_wbc.training.config import TrainingConfig
+from embodiments.go2_arx5.rl_wbc.training.config import TrainingConfig, load_training_config
 from embodiments.go2_arx5.rl_wbc.training.export import actor_model, numpy_from_actor
 from embodiments.umi_gripper.embodiment import UmiGripper
 
@@ -161,3 +161,5 @@ def test_the_policy_trained_with_umi_trajectories_ships_beside_its_config():
     assert c.layout == ObservationLayout() and path.stat().st_size < 200_000
     training_config = assets.parent / "training" / "configs" / "cpu_small_umi.toml"
     assert (assets / "cpu_small_umi.toml").read_text() == training_config.read_text()
+    # the shipped actor is the config's last iteration
+    assert c.policy.spec.trained["iteration"] == load_training_config(training_config).runner.max_iterations - 1
