@@ -35,10 +35,13 @@ def run_episodes(
     on_episode: Callable[[int, EpisodeResult], None] | None = None,
     output_dir: Path | None = None,
     video: Path | None = None,
+    on_start: Callable[[int, Episode], None] | None = None,
 ) -> RunSummary:
     """Run the config's episodes (or ``episodes``) and return the summary.
 
     With ``video``, episode 0 is also recorded to that MP4 file from the scene camera.
+    ``on_start(k, episode)`` is called with each episode before it runs (to attach probes to
+    ``episode.step_hooks``).
     """
     cfg = resolved.config.run
     out = Path(output_dir or cfg.output_dir)
@@ -64,6 +67,8 @@ def run_episodes(
 
             recorder = VideoRecorder(video, episode.model)
             episode.step_hooks.append(recorder)
+        if on_start is not None:
+            on_start(k, episode)
         try:
             result = episode.run()
         finally:

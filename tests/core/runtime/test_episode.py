@@ -40,6 +40,20 @@ def test_reach_episode_succeeds_and_tracks(resolved, tmp_path):
     assert result.orientation_error < 0.02  # rad
 
 
+def test_on_start_attaches_probes_to_each_episode_before_it_runs(resolved, tmp_path):
+    seen, steps = [], []
+
+    def on_start(k, episode):
+        seen.append((k, episode.clock.now, episode.model.opt.timestep))
+        episode.step_hooks.append(lambda e: steps.append(k))
+
+    summary = run_episodes(resolved, episodes=2, output_dir=tmp_path, on_start=on_start)
+    assert [k for k, _, _ in seen] == [0, 1] and all(t == 0.0 for _, t, _ in seen)
+    # the probe ran after every physics step of its own episode, and only of its own
+    n_steps = round(summary.results[0].duration_s / seen[0][2])
+    assert steps.count(0) == steps.count(1) == n_steps == 2200
+
+
 def test_mcap_log_is_readable_by_an_independent_reader(resolved, tmp_path):
     summary = run_episodes(resolved, episodes=1, output_dir=tmp_path)
     path = summary.results[0].log_path
