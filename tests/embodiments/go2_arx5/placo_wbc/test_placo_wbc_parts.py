@@ -153,14 +153,21 @@ def test_feet_frame_of_the_default_stance():
     assert abs(yaw) < 1e-9 and abs(c[1]) < 1e-3 and -0.06 < c[0] < -0.03
 
 
-def test_ik_keeps_feet_and_com_and_reaches_with_the_whole_body():
-    options = PlacoWbcOptions()
+def _standing_ik(options: PlacoWbcOptions) -> tuple[WholeBodyIK, np.ndarray]:
+    """The IK at the standing pose with its feet, support polygon and base reference there;
+    returns it and the feet ``(4, 3)`` [m]."""
     ik = WholeBodyIK(E, options)
     ik.set_configuration(pm.configuration(E.standing_base_transform(), E.default_joint_positions()))
     feet = np.array([ik.frame(f)[:3, 3] for f in E.foot_frames])
     ik.set_feet(feet)
     ik.set_support(feet[:, :2], ik.com_world()[:2])
     ik.set_base_reference(ik.frame("base"))
+    return ik, feet
+
+
+def test_ik_keeps_feet_and_com_and_reaches_with_the_whole_body():
+    options = PlacoWbcOptions()
+    ik, feet = _standing_ik(options)
     target = ik.frame("tcp")
     target[:3, 3] += [0.1, 0.05, -0.05]
     ik.set_tcp_target(target)
@@ -210,12 +217,7 @@ def test_ik_keeps_the_hand_off_the_body(self_collision):
     """A TCP target on the front right hip: with the constraint the gripper stops at the
     margin; without it the IK drives the gripper into the hip."""
     options = PlacoWbcOptions(self_collision=self_collision)
-    ik = WholeBodyIK(E, options)
-    ik.set_configuration(pm.configuration(E.standing_base_transform(), E.default_joint_positions()))
-    feet = np.array([ik.frame(f)[:3, 3] for f in E.foot_frames])
-    ik.set_feet(feet)
-    ik.set_support(feet[:, :2], ik.com_world()[:2])
-    ik.set_base_reference(ik.frame("base"))
+    ik, _ = _standing_ik(options)
     target = ik.frame("tcp")
     target[:3, 3] = ik.frame("FR_hip")[:3, 3]
     ik.set_tcp_target(target)
