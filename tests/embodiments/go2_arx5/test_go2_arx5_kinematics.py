@@ -213,3 +213,11 @@ def test_urdf_collision_primitives_are_mujocos_geoms(q, T_world_base):
 def test_urdf_refuses_unknown_collision_links():
     with pytest.raises(ValueError, match="no links \\['hand'\\]"):
         E.urdf_string(("tcp", "hand"))
+
+
+@settings(max_examples=100, deadline=None)
+@given(rpy=st.tuples(st.floats(-3.1, 3.1), st.floats(-1.55, 1.55), st.floats(-3.1, 3.1)))
+def test_matrix_to_rpy_inverts_rpy_to_matrix(rpy):
+    R = desc.rpy_to_matrix(rpy)
+    np.testing.assert_allclose(desc.rpy_to_matrix(desc.matrix_to_rpy(R)), R, atol=1e-9)
+    np.testing.assert_allclose(desc.matrix_to_rpy(R), rpy, atol=1e-6)

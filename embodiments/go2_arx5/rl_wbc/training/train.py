@@ -101,10 +101,10 @@ def latest_checkpoint(log_dir: Path) -> Path | None:
 def write_resolved_config(config_path: str | Path, out: Path) -> None:
     """Keep the run's config beside its checkpoints: the file itself, or, when it ``extends``
     another, the resolved table (so the log dir alone reproduces the run)."""
-    table = resolved_training_table(config_path)
     if "extends" not in read_toml(config_path, "training config"):
-        shutil.copyfile(config_path, out)
+        shutil.copyfile(config_path, out)  # with its comments
         return
+    table = resolved_training_table(config_path)
     out.write_text(toml_text(table, header=f"{Path(config_path).name} with its extends chain resolved"))
 
 
