@@ -7,7 +7,9 @@ Each :meth:`RlWbc.step` (50 Hz):
 2. the preview targets (``preview.T_task_tcp``, sampled by the runtime at ``now +
    preview_offsets``) go into :func:`~.observation.actor_observation` -- the same function the
    training environment uses -- with the joint state, gravity and angular velocity in the base
-   frame and the previous action;
+   frame and the previous action. A policy trained with ``target_frame = "body"`` (the paper's
+   ablation) gets them carried along with the base since its first odometry pose after
+   :meth:`RlWbc.reset` (:func:`~.observation.carried_with_base`, as in training);
 3. the exported MLP (:mod:`.policy_file`) gives the action; the PD targets are
    ``q_default + 0.25 * action`` clipped to the joint limits (:mod:`.action`), with zero velocity
    and feed-forward targets. The embodiment's actuator applies them after its 20 ms motor delay.
@@ -31,7 +33,7 @@ from core.values import JointCommand, OdometryReading, PreviewTargets, RobotStat
 from embodiments.go2_arx5.embodiment import Go2Arx5
 from embodiments.go2_arx5.rl_wbc.action import joint_targets
 from embodiments.go2_arx5.rl_wbc.config import SHIPPED_POLICY, RlWbcOptions
-from embodiments.go2_arx5.rl_wbc.observation import actor_observation
+from embodiments.go2_arx5.rl_wbc.observation import actor_observation, carried_with_base
 from embodiments.go2_arx5.rl_wbc.policy_file import NumpyPolicy, load_policy
 
 
@@ -68,9 +70,11 @@ class RlWbc(Controller):
         self.lower, self.upper = embodiment.joint_limits()
         self.last_action = np.zeros((1, embodiment.num_joints))
         self.last_observation = np.zeros((1, self.layout.size))  #: the last observation fed to the MLP
+        self.T_task_base_start: np.ndarray | None = None
 
     def reset(self, state: RobotState) -> None:
         self.last_action[:] = 0.0
+        self.T_task_base_start: np.ndarray | None = None  # body-frame policies: the first odometry pose
 
     def step(self, state: RobotState, odometry: OdometryReading, preview: PreviewTargets | None) -> JointCommand:
         k = self.layout.num_previews
@@ -87,6 +91,10 @@ class RlWbc(Controller):
                 )
             targets = preview.T_task_tcp
             width = float(preview.gripper_width[0])
+            if self.policy.spec.target_frame == "body" and valid:
+                if self.T_task_base_start is None:
+                    self.T_task_base_start = odometry.T_task_base.copy()
+                targets = carried_with_base(odometry.T_task_base[None], self.T_task_base_start[None], targets[None])[0]
         obs = actor_observation(
             self.layout, q=state.q[None], qd=state.qd[None], q_default=self.q_default,
             gravity_base=state.gravity_base[None], angvel_base=state.angvel_base[None], T_task_tcp=T_task_tcp[None],

@@ -108,6 +108,15 @@ class ObservationLayout(BaseModel):
             )
 
 
+def carried_with_base(T_base_now: np.ndarray, T_base_start: np.ndarray, T_targets: np.ndarray) -> np.ndarray:
+    """The body-frame ablation's targets: task-frame targets ``(N, K, 4, 4)`` carried along
+    with the base, ``T_base_now @ inv(T_base_start) @ T_target``, for base poses ``(N, 4, 4)``
+    now and at the start (the same frame as the targets). The base's motion since the start then
+    moves the targets with it, so the controller cannot correct it (paper, Table 1 ablation)."""
+    carry = np.asarray(T_base_now) @ geo.invert_transform(np.asarray(T_base_start))
+    return carry[:, None] @ np.asarray(T_targets)
+
+
 def target_block(
     layout: ObservationLayout, T_task_tcp: np.ndarray, T_task_targets: np.ndarray, targets_valid: np.ndarray
 ) -> np.ndarray:

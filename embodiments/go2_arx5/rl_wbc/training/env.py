@@ -86,7 +86,6 @@ class WbcEnv(VecEnv):
         self.soft_lower, self.soft_upper = rw.soft_limits(self.lower, self.upper, c.rewards.soft_limit_ratio)
         self.T_start_tcp = nominal_tcp_pose(r.model, r.index, self.q_default)
         self.T_base_nominal = emb.standing_base_transform()
-        self.T_nominal_inv = geo.invert_transform(self.T_base_nominal)
         self.bank = bank if bank is not None else build_bank(
             c.trajectories, self.T_start_tcp, floor_frame(self.T_base_nominal, emb.nominal_base_height())
         )
@@ -173,7 +172,7 @@ class WbcEnv(VecEnv):
         """Targets ``(N, K, 4, 4)`` in the task frame at ``now + offsets (N, K)`` [s]."""
         T = self.bank.sample(self.traj_ids, self.ep_steps[:, None] * self.dt + offsets)
         if self.config.env.target_frame == "body":
-            T = (T_world_base @ self.T_nominal_inv)[:, None] @ T
+            T = ob.carried_with_base(T_world_base, self.T_base_nominal, T)
         return T
 
     def _reset(self, ids: np.ndarray) -> None:

@@ -7,6 +7,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
+from core import geometry as geo
 from core.errors import CheckpointError, CompatibilityError
 from core.values import OdometryReading, PreviewTargets
 from embodiments.go2_arx5.embodiment import Go2Arx5
@@ -103,6 +104,31 @@ def test_controller_holds_without_trajectory_and_blanks_targets_without_odometry
     np.testing.assert_allclose(targets, np.tile([0, 0, 0, 1.5, 0, 0, 0, 1.5, 0], (4, 1)), atol=1e-9)
     c.step(state, OdometryReading(0.0, np.eye(4), False), None)
     assert np.all(c.last_observation[0, LAYOUT.slices()["targets"]] == -1.0)
+
+
+def test_a_body_frame_policy_sees_its_targets_carried_with_the_base(exported, tmp_path):
+    """As in training: targets move with the base's motion since the first odometry pose."""
+    actor, task_path = exported
+    body_path = save_policy(tmp_path / "body.npz", numpy_from_actor(actor, spec(target_frame="body")))
+    task, body = (RlWbc(RlWbcOptions(policy=p), embodiment=EMB) for p in (task_path, body_path))
+    state, odom = _state_and_odometry()
+    targets = np.repeat((odom.T_task_base @ state.T_base_tcp)[None], 4, 0)
+    targets[:, 0, 3] += 0.1
+    T_moved = geo.make_transform(geo.yaw_rotation(0.2), [0.05, -0.03, 0.0]) @ odom.T_task_base
+    moved = OdometryReading(0.02, T_moved, True)
+    for c in (task, body):
+        c.reset(state)
+        c.step(state, odom, PreviewTargets(0.0, c.preview_offsets, targets, np.full(4, 0.04)))
+    # at the first pose both see the same targets; once the base has moved, the body-frame one
+    # sees them carried along (the task-frame one fed those carried targets sees the same)
+    np.testing.assert_allclose(body.last_observation, task.last_observation, atol=1e-6)
+    body.step(state, moved, PreviewTargets(0.02, body.preview_offsets, targets, np.full(4, 0.04)))
+    carried = (T_moved @ geo.invert_transform(odom.T_task_base)) @ targets
+    task.step(state, moved, PreviewTargets(0.02, task.preview_offsets, carried, np.full(4, 0.04)))
+    sl = LAYOUT.slices()["targets"]
+    np.testing.assert_allclose(body.last_observation[0, sl], task.last_observation[0, sl], atol=1e-6)
+    task.step(state, moved, PreviewTargets(0.04, task.preview_offsets, targets, np.full(4, 0.04)))
+    assert np.abs(body.last_observation[0, sl] - task.last_observation[0, sl]).max() > 0.1
 
 
 def test_mismatched_layout_is_refused(exported):
