@@ -257,12 +257,7 @@ def _arm() -> list[Link]:
 @functools.cache
 def gripper_inertial() -> Inertial:
     """Mass properties of the shared UMI gripper (palm, camera, fingers closed) in the TCP frame."""
-    spec = mujoco.MjSpec()
-    mount = spec.worldbody.add_body(name="mount")
-    add_umi_gripper(spec, mount, np.eye(4), with_actuator=False)
-    model = spec.compile()
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
+    model, data = _gripper_alone(fingers_open=False)
     parts = []
     for b in range(1, model.nbody):
         if model.body_mass[b] <= 0.0:
@@ -272,19 +267,27 @@ def gripper_inertial() -> Inertial:
     return inr.combine(parts)
 
 
-@functools.cache
-def gripper_geoms() -> tuple[Geom, ...]:
-    """The shared UMI gripper's colliding boxes in the TCP frame, fingers fully open (the
-    widest the gripper gets): read from that same gripper geometry, as :func:`gripper_inertial`
-    is, so that kinematic models (the IK's self-collision check) see what MuJoCo collides."""
+def _gripper_alone(fingers_open: bool) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """The shared UMI gripper compiled on its own, its TCP at the origin, fingers closed or
+    fully open, kinematics computed."""
     spec = mujoco.MjSpec()
     mount = spec.worldbody.add_body(name="mount")
     add_umi_gripper(spec, mount, np.eye(4), with_actuator=False)
     model = spec.compile()
     data = mujoco.MjData(model)
-    for side in ("finger_left", "finger_right"):
-        data.qpos[model.joint(side).qposadr[0]] = model.jnt_range[model.joint(side).id, 1]
+    if fingers_open:
+        for side in ("finger_left", "finger_right"):
+            data.qpos[model.joint(side).qposadr[0]] = model.jnt_range[model.joint(side).id, 1]
     mujoco.mj_forward(model, data)
+    return model, data
+
+
+@functools.cache
+def gripper_geoms() -> tuple[Geom, ...]:
+    """The shared UMI gripper's colliding boxes in the TCP frame, fingers fully open (the
+    widest the gripper gets): read from that same gripper geometry, as :func:`gripper_inertial`
+    is, so that kinematic models (the IK's self-collision check) see what MuJoCo collides."""
+    model, data = _gripper_alone(fingers_open=True)
     geoms = []
     for g in range(model.ngeom):
         if model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0:

@@ -16,9 +16,9 @@ from collections.abc import Collection
 
 import numpy as np
 
-from core import geometry as geo
 from embodiments.go2_arx5 import description as desc
 from embodiments.go2_arx5.inertia import Inertial
+from embodiments.go2_arx5.stance import rotation_to_vertical
 
 
 def _f(values) -> str:
@@ -55,15 +55,7 @@ def _collisions(g: desc.Geom) -> str:
         shape = f'<cylinder radius="{_f(g.size[0])}" length="{_f(2 * g.size[1])}"/>'
         return _collision(g.name, g.pos, _CYLINDER_RPY[g.axis], shape)
     a, b = np.asarray(g.fromto[:3], float), np.asarray(g.fromto[3:], float)
-    axis = (b - a) / np.linalg.norm(b - a)
-    z = np.array([0.0, 0.0, 1.0])
-    turn = np.cross(z, axis)
-    angle = np.arctan2(np.linalg.norm(turn), axis @ z)
-    R = (
-        geo.rotvec_to_matrix(turn / np.linalg.norm(turn) * angle)
-        if np.linalg.norm(turn) > 1e-12
-        else (np.eye(3) if axis @ z > 0 else np.diag([1.0, -1.0, -1.0]))
-    )
+    R = rotation_to_vertical(b - a).T  # takes the cylinder's z onto the segment
     radius = g.size[0]
     shape = f'<cylinder radius="{_f(radius)}" length="{_f(np.linalg.norm(b - a))}"/>'
     ends = "".join(_collision(f"{g.name}_end{i}", p, (0, 0, 0), f'<sphere radius="{_f(radius)}"/>') for i, p in enumerate((a, b)))

@@ -74,7 +74,7 @@ class RlWbc(Controller):
 
     def reset(self, state: RobotState) -> None:
         self.last_action[:] = 0.0
-        self.T_task_base_start: np.ndarray | None = None  # body-frame policies: the first odometry pose
+        self.T_task_base_start = None  # body-frame policies: the first odometry pose after reset
 
     def step(self, state: RobotState, odometry: OdometryReading, preview: PreviewTargets | None) -> JointCommand:
         k = self.layout.num_previews
