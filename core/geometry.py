@@ -298,6 +298,11 @@ def quat_angle(q_a: np.ndarray, q_b: np.ndarray) -> np.ndarray:
     return 2.0 * np.arctan2(np.linalg.norm(r[..., 1:], axis=-1), np.abs(r[..., 0]))
 
 
+def wrap_angle(angle: float) -> float:
+    """``angle`` [rad] wrapped into ``[-pi, pi)``."""
+    return float((angle + np.pi) % (2.0 * np.pi) - np.pi)
+
+
 def yaw_rotation(yaw: float) -> np.ndarray:
     """Rotation matrix about +z by ``yaw`` rad."""
     c, s = np.cos(yaw), np.sin(yaw)

@@ -148,11 +148,6 @@ def tilt_angle(R_task_body: np.ndarray) -> float:
     return float(np.arccos(np.clip(R_task_body[2, 2], -1.0, 1.0)))
 
 
-def wrap_angle(a: float) -> float:
-    """``a`` wrapped to ``[-pi, pi)`` [rad]."""
-    return float((a + np.pi) % (2.0 * np.pi) - np.pi)
-
-
 def geoms_in_contact(model: mujoco.MjModel, data: mujoco.MjData, a: set[int], b: set[int] | None = None) -> bool:
     """Whether any active contact joins a geom of ``a`` with one of ``b`` (``None``: any geom not in ``a``)."""
     for i in range(data.ncon):

@@ -30,7 +30,7 @@ from core import geometry as geo
 from core.values import Observation
 from policies.scripted.behaviour import Behaviour, tcp_in
 from policies.scripted.plan import Plan
-from policies.scripted.poses import tcp_down, wrap
+from policies.scripted.poses import tcp_down
 
 OPEN_M = 0.085
 CLOSED_M = 0.0
@@ -70,8 +70,8 @@ def choose_grasp_yaw(handle: float, target_handle: float = np.pi / 2) -> tuple[f
     handle for ``yaw = handle`` or ``handle - pi``. The one chosen keeps ``max(|grasp yaw|,
     |grasp yaw + turn|)`` smallest (the wrist stays near neutral).
     """
-    turn = wrap(target_handle - handle)
-    options = [wrap(handle), wrap(handle - np.pi)]
+    turn = geo.wrap_angle(target_handle - handle)
+    options = [geo.wrap_angle(handle), geo.wrap_angle(handle - np.pi)]
     best = min(options, key=lambda y: (max(abs(y), abs(y + turn)), abs(y)))
     return best, turn
 
@@ -92,16 +92,16 @@ def plan_grasp(
     if limit is None:
         yaw, turn = choose_grasp_yaw(handle, target_handle)
         return yaw, turn, True
-    t0 = wrap(target_handle - handle)
+    t0 = geo.wrap_angle(target_handle - handle)
     turns = (t0, t0 - 2.0 * np.pi * np.sign(t0)) if abs(t0) > 1e-9 else (t0,)
-    daz = wrap(az_cup - az_saucer)
+    daz = geo.wrap_angle(az_cup - az_saucer)
     n = int(round(MAX_GRASP_SKEW_RAD / GRASP_SKEW_STEP_RAD))
     skews = sorted((k * GRASP_SKEW_STEP_RAD for k in range(-n, n + 1)), key=abs)
     best, partial = None, None
     for skew in skews:
         for flip in (0.0, np.pi):
-            yaw = wrap(handle + skew + flip)
-            w_grasp = wrap(yaw - az_cup)
+            yaw = geo.wrap_angle(handle + skew + flip)
+            w_grasp = geo.wrap_angle(yaw - az_cup)
             if abs(w_grasp) > limit:
                 continue
             for turn in turns:
@@ -184,14 +184,14 @@ class CupBehaviour(Behaviour):
         ref = self.cup_ref
         return bool(
             np.linalg.norm(cup[:3, 3] - ref[:3, 3]) > REPLAN_MOVE_M
-            or abs(wrap(handle_yaw(cup) - handle_yaw(ref))) > REPLAN_TURN_RAD
+            or abs(geo.wrap_angle(handle_yaw(cup) - handle_yaw(ref))) > REPLAN_TURN_RAD
         )
 
     def _placed(self, cup: np.ndarray, saucer: np.ndarray) -> bool:
         tilt = np.arccos(np.clip(cup[2, 2], -1.0, 1.0))
         return bool(
             np.linalg.norm(cup[:2, 3] - saucer[:2, 3]) < DONE_CENTRE_M
-            and abs(wrap(handle_yaw(cup) - np.pi / 2)) < DONE_HANDLE_RAD
+            and abs(geo.wrap_angle(handle_yaw(cup) - np.pi / 2)) < DONE_HANDLE_RAD
             and tilt < DONE_TILT_RAD
         )
 
@@ -244,7 +244,7 @@ class CupBehaviour(Behaviour):
         # the planned turn, re-measured: the cup may have turned a little in the grasp
         turn = self.turn
         if self.complete:
-            turn += wrap(np.pi / 2 - handle_yaw(cup) - turn)
+            turn += geo.wrap_angle(np.pi / 2 - handle_yaw(cup) - turn)
         else:  # turn in place and put it back down where it stood
             saucer_top = self.cup_ref[2, 3]
             saucer = geo.make_transform(np.eye(3), cup[:3, 3])

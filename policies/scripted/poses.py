@@ -19,8 +19,3 @@ def tcp_down(yaw: float, p) -> np.ndarray:
 def tcp_forward(yaw: float, p) -> np.ndarray:
     """Level TCP pose at ``p`` [m] pointing along ``(cos yaw, sin yaw, 0)``."""
     return geo.make_transform(geo.yaw_rotation(yaw) @ R_TCP_FORWARD, np.asarray(p, float))
-
-
-def wrap(a: float) -> float:
-    """``a`` wrapped to ``[-pi, pi)`` [rad]."""
-    return float((a + np.pi) % (2.0 * np.pi) - np.pi)

@@ -39,7 +39,6 @@ from tasks.objects import (
     geoms_with_prefix,
     set_free_pose,
     tilt_angle,
-    wrap_angle,
 )
 from tasks.placement import context_capabilities, place_embodiment
 
@@ -161,7 +160,7 @@ class CupRearrangementTask(Task):
             unmet.append("cup held by the robot")
         if np.linalg.norm(free_velocity(model, data, sc.CUP_JOINT)[:3]) > o.max_rest_speed_m_s:
             unmet.append("cup moving")
-        if abs(wrap_angle(sc.handle_yaw(T_cup[:3, :3]) - HANDLE_TARGET_YAW)) > np.radians(o.handle_tolerance_deg):
+        if abs(geo.wrap_angle(sc.handle_yaw(T_cup[:3, :3]) - HANDLE_TARGET_YAW)) > np.radians(o.handle_tolerance_deg):
             unmet.append("handle not to the left")
         return unmet
 

@@ -529,3 +529,10 @@ def test_zero_quaternion_raises_geometry_error():
         geo.quat_to_matrix(np.zeros(4))
     with pytest.raises(GeometryError, match="zero quaternion"):
         geo.quat_normalize([[1.0, 0, 0, 0], [0.0, 0, 0, 0]])
+
+
+@given(st.floats(-50.0, 50.0))
+def test_wrap_angle(a):
+    w = geo.wrap_angle(a)
+    assert -np.pi <= w < np.pi
+    assert np.cos(w) == pytest.approx(np.cos(a), abs=1e-9) and np.sin(w) == pytest.approx(np.sin(a), abs=1e-9)

@@ -9,7 +9,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from core import geometry as geo
-from tasks.objects import add_round_wall, add_star_plate, free_pose, set_free_pose, tilt_angle, wrap_angle
+from tasks.objects import add_round_wall, add_star_plate, free_pose, set_free_pose, tilt_angle
 
 
 def _compiled(builder):
@@ -58,8 +58,3 @@ def test_tilt_angle_ignores_yaw(tilt, yaw):
     assert tilt_angle(R) == pytest.approx(tilt, abs=1e-6)
 
 
-@given(st.floats(-50.0, 50.0))
-def test_wrap_angle(a):
-    w = wrap_angle(a)
-    assert -np.pi <= w < np.pi
-    assert np.cos(w) == pytest.approx(np.cos(a), abs=1e-9) and np.sin(w) == pytest.approx(np.sin(a), abs=1e-9)

@@ -15,7 +15,7 @@ from core.values import Observation
 from policies.scripted.config import ScriptedOptions
 from policies.scripted.cup import MAX_GRASP_SKEW_RAD, choose_grasp_yaw, plan_grasp
 from policies.scripted.policy import BEHAVIOURS, ScriptedPolicy
-from policies.scripted.poses import tcp_down, wrap
+from policies.scripted.poses import tcp_down
 from policies.scripted.push import around_angle
 from policies.scripted.toss import GRAVITY_M_S2, release_speed
 
@@ -97,16 +97,16 @@ def test_release_speed_refuses_an_unreachable_target():
 def test_limited_wrist_grasp_stays_within_the_roll_limit(handle, az_cup, az_saucer):
     limit = np.pi / 2 - 0.15  # the ARX5 wrist roll less the margin
     yaw, turn, complete = plan_grasp(handle, az_cup, az_saucer, limit)
-    skew = wrap(yaw - handle)  # 0 or pi: perpendicular to the handle
+    skew = geo.wrap_angle(yaw - handle)  # 0 or pi: perpendicular to the handle
     assert min(abs(skew), np.pi - abs(skew)) <= MAX_GRASP_SKEW_RAD + 1e-9
-    w_grasp = wrap(yaw - az_cup)
+    w_grasp = geo.wrap_angle(yaw - az_cup)
     assert abs(w_grasp) <= limit + 1e-9
     if complete:
         assert np.cos(handle + turn - np.pi / 2) == pytest.approx(1.0)  # handle to +y
-        assert abs(w_grasp + turn + wrap(az_cup - az_saucer)) <= limit + 1e-9
+        assert abs(w_grasp + turn + geo.wrap_angle(az_cup - az_saucer)) <= limit + 1e-9
     else:  # a partial turn in place, in the direction of the needed one, within the limit
         assert abs(w_grasp + turn) <= limit + 1e-9
-        assert turn * wrap(np.pi / 2 - handle) > 0
+        assert turn * geo.wrap_angle(np.pi / 2 - handle) > 0
 
 
 def test_unlimited_wrist_grasp_is_the_perpendicular_one():
