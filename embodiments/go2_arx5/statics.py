@@ -7,6 +7,8 @@ weighted least-norm solution (horizontal components weighted :data:`HORIZONTAL_W
 more, so the forces stay near vertical) gives the joint torques ``tau = g_j - Jc_j^T f``
 ``(18,)`` in the controller order. Forces act at the foot sphere centres (the contact point is
 one radius lower; that changes the torques only through horizontal forces, which are small).
+On two feet (a trot) the moment about the line between them is out of reach: the forces then
+carry the weight exactly and balance the other moments (least squares).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import pinocchio as pin
 from embodiments.go2_arx5.pinocchio_model import NV_BASE
 
 HORIZONTAL_WEIGHT = 10.0
+FORCE_ROW_WEIGHT = 1e6  #: the weight is carried exactly before any moment is balanced
 
 
 def contact_jacobian(model: pin.Model, data: pin.Data, q: np.ndarray, frame_ids: list[int]) -> np.ndarray:
@@ -30,9 +33,13 @@ def standing_torques(model: pin.Model, data: pin.Data, q: np.ndarray, frame_ids:
     """``(tau (18,), f (3k,))``: joint torques [N m] and foot forces [N] holding ``q`` static."""
     g = pin.computeGeneralizedGravity(model, data, q)
     Jc = contact_jacobian(model, data, q, frame_ids)
-    A = Jc[:, :NV_BASE].T  # (6, 3k): base rows of Jc^T
+    A = Jc[:, :NV_BASE].T  # (6, 3k): base rows of Jc^T (3 force, then 3 moment rows)
     w_inv = np.tile([1.0 / HORIZONTAL_WEIGHT, 1.0 / HORIZONTAL_WEIGHT, 1.0], len(frame_ids))
-    AW = A * w_inv
-    f = w_inv * (A.T @ np.linalg.solve(AW @ A.T, g[:NV_BASE]))
+    if len(frame_ids) >= 3:  # least norm in the weighted metric
+        f = w_inv * (A.T @ np.linalg.solve((A * w_inv) @ A.T, g[:NV_BASE]))
+    else:  # the moment about the feet's line is out of reach: least squares, force rows held exactly
+        w_half = np.sqrt(w_inv)
+        rows = np.array([FORCE_ROW_WEIGHT] * 3 + [1.0] * 3)
+        f = w_half * np.linalg.lstsq(rows[:, None] * A * w_half, rows * g[:NV_BASE], rcond=None)[0]
     tau = g[NV_BASE:] - Jc[:, NV_BASE:].T @ f
     return tau, f

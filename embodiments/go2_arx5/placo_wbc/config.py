@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import BaseModel, ConfigDict, Field
 
 
@@ -56,7 +58,8 @@ class PlacoWbcOptions(BaseModel):
     max_base_tilt_rad: float = Field(0.8, gt=0.0, description="fallen beyond this base tilt from vertical [rad]")
     ik_calf_min_rad: float = Field(-2.3, description="most folded knee the IK may command [rad] (hardware: -2.72)")
     stand_up_s: float = Field(1.5, gt=0.0, description="duration of the stand-up routine from a crouch [s]")
-    stepping: bool = Field(False, description="crawl (one foot at a time) when the target leaves the reach (experimental)")
+    stepping: bool = Field(False, description="step (with `gait`) when the target leaves the reach")
+    gait: Literal["crawl", "trot"] = Field("crawl", description="crawl: one foot at a time, static; trot: diagonal pairs")
     step_trigger_m: float = Field(0.25, gt=0.0, description="start stepping when the base should move this far [m]")
     step_trigger_yaw_rad: float = Field(0.35, gt=0.0, description="or turn this much [rad]")
     max_step_m: float = Field(0.12, gt=0.0, description="longest foot displacement of one step [m]")
@@ -64,5 +67,19 @@ class PlacoWbcOptions(BaseModel):
     step_height_m: float = Field(0.06, gt=0.0, description="swing foot apex above the ground [m]")
     swing_s: float = Field(0.3, gt=0.0, description="duration of one foot swing [s]")
     shift_s: float = Field(0.35, gt=0.0, description="time to move the CoM over the three stance feet before a swing [s]")
-    walking_tcp_weight_scale: float = Field(0.1, gt=0.0, le=1.0, description="TCP task weights are scaled by this while stepping")
+    walking_tcp_weight_scale: float = Field(
+        0.1, gt=0.0, le=1.0, description="crawl: TCP task weights are scaled by this while stepping"
+    )
     reach_x_m: float = Field(0.45, description="TCP distance ahead of the base that stepping aims for [m]")
+    trot_start_s: float = Field(0.3, ge=0.0, description="trot: all feet down while the CoM moves over the diagonals first [s]")
+    trot_swing_s: float = Field(0.2, gt=0.0, description="trot: duration of one pair's swing [s]")
+    trot_double_support_s: float = Field(0.05, ge=0.0, description="trot: all four feet down between swings [s]")
+    trot_step_height_m: float = Field(0.05, gt=0.0, description="trot: swing foot apex above the ground [m]")
+    trot_max_speed_m_s: float = Field(0.25, gt=0.0, description="trot: fastest body speed [m/s]")
+    trot_max_yaw_rate_rad_s: float = Field(0.5, gt=0.0, description="trot: fastest body turn [rad/s]")
+    trot_max_acceleration_m_s2: float = Field(0.5, gt=0.0, description="trot: body acceleration (and rad/s^2) [m/s^2]")
+    trot_gain_1_s: float = Field(2.0, gt=0.0, description="trot: body velocity per metre (radian) of distance to its goal [1/s]")
+    trot_trigger_m: float = Field(0.1, gt=0.0, description="trot: start when the body should move this far [m]")
+    trot_stop_m: float = Field(0.03, gt=0.0, description="trot: stop once the body is this close to its goal [m]")
+    trot_stop_yaw_rad: float = Field(0.1, gt=0.0, description="trot: and turned this close [rad]")
+    trot_settle_m: float = Field(0.02, gt=0.0, description="trot: and every foot this close to its default place [m]")

@@ -9,9 +9,10 @@ Each :meth:`PlacoWbc.step`:
 3. takes the preview target nearest to ``now + motor_delay_s`` (the command it sends acts
    only after the motor delay), checks it (finite, no jump over ``max_target_jump_m``) and
    maps it into ``W``;
-4. lets the crawl gait (:class:`~.gait.CrawlGait`) move a foot when the target leaves the
-   comfortable reach, moves the IK's TCP reference towards the target at bounded speed
-   (:mod:`~.reference`) and solves one step of the whole-body IK (:class:`~.ik.WholeBodyIK`):
+4. with ``stepping``, lets the gait (``gait``: :class:`~.gait.CrawlGait` or
+   :class:`~.trot.TrotGait`) move the feet when the target leaves the comfortable reach,
+   moves the IK's TCP reference towards the target at bounded speed (:mod:`~.reference`) and
+   solves one step of the whole-body IK (:class:`~.ik.WholeBodyIK`):
    feet hard, TCP soft, CoM inside the support polygon, base and posture regularised, joint
    position and velocity limits. Leaning and tilting the body to extend the reach come out of
    that QP;
@@ -44,9 +45,10 @@ from embodiments.go2_arx5.embodiment import Go2Arx5
 from embodiments.go2_arx5.placo_wbc import safety
 from embodiments.go2_arx5.placo_wbc.config import PlacoWbcOptions
 from embodiments.go2_arx5.placo_wbc.estimator import LegOdometry, level_rotation, task_in_world
-from embodiments.go2_arx5.placo_wbc.gait import CrawlGait, feet_frame
+from embodiments.go2_arx5.placo_wbc.gait import CrawlGait
 from embodiments.go2_arx5.placo_wbc.ik import WholeBodyIK
 from embodiments.go2_arx5.placo_wbc.reference import rate_limited
+from embodiments.go2_arx5.placo_wbc.trot import TrotGait
 from embodiments.go2_arx5.stance import foot_positions_in_base
 
 STAND_UP_HEIGHT_RATIO = 0.8  # below this share of the nominal base height, reset stands up first
@@ -81,7 +83,8 @@ class PlacoWbc(Controller):
         T_floor_base = embodiment.standing_base_transform()
         feet_floor = geo.transform_points(T_floor_base, foot_positions_in_base(self.model, self.q_default))
         com_floor = pin.centerOfMass(self.model, self.data, pm.configuration(T_floor_base, self.q_default))
-        self.gait = CrawlGait(o, T_floor_base, feet_floor, com_floor)
+        gait = TrotGait if o.gait == "trot" else CrawlGait
+        self.gait = gait(o, T_floor_base, feet_floor, com_floor)
         self.nominal_height = float(T_floor_base[2, 3])
         self.last_hold_reason = ""  #: why the last command was a hold ("" while tracking)
         self._last: JointCommand | None = None
@@ -91,6 +94,8 @@ class PlacoWbc(Controller):
 
     def _reset_episode(self) -> None:
         self._fallen = ""
+        self._T_W_base_measured: np.ndarray | None = None
+        self._q_measured: np.ndarray | None = None
         self._stand_up: tuple[float, np.ndarray] | None = None
         self._last_target_p: np.ndarray | None = None
         self._held_T_W_tcp: np.ndarray | None = None
@@ -135,9 +140,9 @@ class PlacoWbc(Controller):
             return self._damped_hold(state, self._fallen)
         if self._stand_up is not None:
             return self._stand_up_step(state)
-        T_W_base = self.leg_odometry.update(state.t, state.q, self.gait.anchors, self.gait.stance,
-                                            state.gravity_base if o.imu_tilt else None)  # fmt: skip
-        del T_W_base  # recorded for the odometry-stamp lookup below
+        self._q_measured = np.asarray(state.q, dtype=np.float64)
+        self._T_W_base_measured = self.leg_odometry.update(state.t, state.q, self.gait.anchors, self.gait.stance,
+                                                           state.gravity_base if o.imu_tilt else None)  # fmt: skip
 
         reason = safety.check_odometry(odometry) or safety.check_preview(preview)
         T_W_target = None
@@ -163,14 +168,18 @@ class PlacoWbc(Controller):
 
     def _track(self, t: float, T_W_target: np.ndarray, goal_from_target: bool, reason: str) -> JointCommand:
         goal = self._base_goal(T_W_target) if goal_from_target and self.options.stepping else None
-        feet_targets, polygon, com_target = self.gait.update(self.dt, goal, self.ik.com_world()[:2])
+        feet_measured = None
+        if self._T_W_base_measured is not None:
+            feet_measured = geo.transform_points(self._T_W_base_measured, self.leg_odometry.feet_in_base(self._q_measured))
+        feet_targets, polygon, com_target = self.gait.update(self.dt, goal, self.ik.com_world()[:2], feet_measured)
         self.ik.set_feet(feet_targets)
         d = com_target - self._com_reference
         n = float(np.sqrt(d @ d))
-        step = self.options.com_max_speed_m_s * self.dt
+        step = (self.options.com_max_speed_m_s + self.gait.speed) * self.dt  # a trotting body carries its CoM
         self._com_reference = com_target if n <= step else self._com_reference + d * (step / n)
         self.ik.set_support(polygon, self._com_reference)
-        self.ik.set_tcp_weight_scale(self.options.walking_tcp_weight_scale if self.gait.walking else 1.0)
+        crawling = self.gait.walking and self.options.gait == "crawl"  # a trot keeps the hand on its target
+        self.ik.set_tcp_weight_scale(self.options.walking_tcp_weight_scale if crawling else 1.0)
         self.ik.set_base_reference(self.gait.base_reference())
         o = self.options
         self._T_W_reference = rate_limited(
@@ -189,7 +198,7 @@ class PlacoWbc(Controller):
     def _base_goal(self, T_W_target: np.ndarray) -> tuple[float, float, float]:
         """Feet-frame pose (x, y, yaw) in ``W`` that puts the target at the comfortable reach."""
         o = self.options
-        c, yaw = feet_frame(self.gait.anchors)
+        c, yaw = self.gait.frame()
         T_feet = geo.make_transform(geo.yaw_rotation(yaw), np.array([c[0], c[1], 0.0]))
         p = geo.transform_points(geo.invert_transform(T_feet), T_W_target[:3, 3])
         reach = self.gait.T_feet_base[:2, 3] + np.array([o.reach_x_m, 0.0])

@@ -3,7 +3,8 @@
 Leg odometry: the stance feet stay where the IK anchored them in the world ``W``. The measured
 joint angles give the feet in the base frame, so the base pose in ``W`` is the rigid fit
 (Kabsch, :func:`placo.optimal_transformation`) of those points onto the anchors (three or
-four stance feet determine it fully). With the IMU's gravity direction the fit's tilt is
+four stance feet determine it fully; on two, as in a trot, the tilt is the IMU's and the
+feet fix the yaw and position). With the IMU's gravity direction the fit's tilt is
 corrected towards the IMU's on time scales shorter than ``imu_time_constant_s``: the tilt
 difference between the two passes through a first-order high-pass filter. A foot that slips or
 lifts in a fast motion tilts the feet fit at once, and the IMU sets that right; a lasting
@@ -70,8 +71,13 @@ class LegOdometry:
         ``W`` and the stance mask ``(4,)``, its tilt corrected by ``gravity_base`` ``(3,)`` (the
         IMU's gravity direction in the base frame) when given; also recorded for :meth:`at`."""
         feet_b = self.feet_in_base(q_joints)
-        T = np.array(placo.optimal_transformation(anchors[stance], feet_b[stance]))
-        if gravity_base is not None:
+        if np.count_nonzero(stance) < 3:  # two feet (a trot) leave the roll about their line open
+            if gravity_base is None:
+                raise ValueError("leg odometry on fewer than three stance feet needs the IMU's gravity")
+            T = _two_feet_fit(anchors[stance], feet_b[stance], np.asarray(gravity_base, dtype=np.float64))
+        else:
+            T = np.array(placo.optimal_transformation(anchors[stance], feet_b[stance]))
+        if gravity_base is not None and np.count_nonzero(stance) >= 3:
             R = self._imu_corrected(t, T[:3, :3], np.asarray(gravity_base, dtype=np.float64))
             T = geo.make_transform(R, anchors[stance].mean(axis=0) - R @ feet_b[stance].mean(axis=0))
         self.history.append((t, T))
@@ -104,6 +110,17 @@ class LegOdometry:
         """The recorded estimate nearest in time to ``t`` (the oldest one if ``t`` is older)."""
         times = np.array([h[0] for h in self.history])
         return self.history[int(np.argmin(np.abs(times - t)))][1]
+
+
+def _two_feet_fit(anchors: np.ndarray, feet_b: np.ndarray, gravity_base: np.ndarray) -> np.ndarray:
+    """``T_W_base`` from two stance feet: the IMU's tilt as it is, the yaw that turns the feet's
+    line ``feet_b`` ``(2, 3)`` (base frame) onto the anchors' ``(2, 3)`` (in ``W``), and the
+    translation that puts the feet's midpoint on the anchors' midpoint."""
+    R_level = level_rotation(gravity_base)
+    a = anchors[1, :2] - anchors[0, :2]
+    b = (R_level @ (feet_b[1] - feet_b[0]))[:2]
+    R = geo.yaw_rotation(math.atan2(a[1], a[0]) - math.atan2(b[1], b[0])) @ R_level
+    return geo.make_transform(R, anchors.mean(axis=0) - R @ feet_b.mean(axis=0))
 
 
 def task_in_world(T_W_base_at_stamp: np.ndarray, T_task_base: np.ndarray) -> np.ndarray:

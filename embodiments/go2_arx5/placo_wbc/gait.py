@@ -52,10 +52,6 @@ def inside(point: np.ndarray, polygon: np.ndarray, margin: float) -> bool:
     return True
 
 
-def _wrap(angle: float) -> float:
-    return float((angle + np.pi) % (2.0 * np.pi) - np.pi)
-
-
 class CrawlGait:
     """The crawl of the module docstring. ``T_floor_base`` and ``feet_floor`` ``(4, 3)`` describe
     the default standing pose (base and foot centres on a floor at ``z = 0``)."""
@@ -86,6 +82,13 @@ class CrawlGait:
     def walking(self) -> bool:
         return self.phase != "idle"
 
+    #: the crawl moves the body only with the feet: the CoM target never runs away
+    speed = 0.0
+
+    def frame(self) -> tuple[np.ndarray, float]:
+        """Centre ``(2,)`` [m] and yaw [rad] of the feet frame in ``W``."""
+        return feet_frame(self.anchors)
+
     def T_W_feet(self, anchors: np.ndarray | None = None) -> np.ndarray:
         c, yaw = feet_frame(self.anchors if anchors is None else anchors)
         return geo.make_transform(
@@ -104,10 +107,11 @@ class CrawlGait:
         return geo.transform_points(self.T_W_feet(), self.com_in_frame)[:2]
 
     def update(
-        self, dt: float, goal: tuple[float, float, float] | None, com_xy: np.ndarray
+        self, dt: float, goal: tuple[float, float, float] | None, com_xy: np.ndarray, feet_measured: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Advance by ``dt`` [s] towards ``goal`` (feet-frame x, y, yaw in ``W``, or None to stay);
-        ``com_xy`` ``(2,)`` is the IK's CoM (a swing starts only once it is over the other feet).
+        ``com_xy`` ``(2,)`` is the IK's CoM (a swing starts only once it is over the other feet);
+        ``feet_measured`` is unused (the trot's signature).
 
         Returns the foot targets ``(4, 3)``, the support polygon feet ``(k, 2)`` (all four until
         the foot lifts) and the CoM target ``(2,)`` for the IK.
@@ -116,7 +120,7 @@ class CrawlGait:
         if self.phase == "idle" and goal is not None and o.stepping:
             c, yaw = feet_frame(self.anchors)
             d = np.asarray(goal[:2]) - c
-            dyaw = _wrap(goal[2] - yaw)
+            dyaw = geo.wrap_angle(goal[2] - yaw)
             if np.linalg.norm(d) > o.step_trigger_m or abs(dyaw) > o.step_trigger_yaw_rad:
                 self._start_cycle(c, yaw, d, dyaw)
         targets = self.anchors.copy()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from pydantic import ValidationError
 
@@ -58,6 +59,25 @@ def test_stands_at_nominal_height_with_static_feedforward():
     # MuJoCo's settled actuator torques are the static ones the model predicts
     assert np.abs(scene.actuator.last_torque - tau_ff).max() < 0.5
     assert state.T_base_tcp[:3, 3] == pytest.approx([0.39, 0.0, 0.44], abs=0.01)
+
+
+def test_static_feedforward_on_a_diagonal_pair_carries_the_weight_and_balances_what_two_feet_can():
+    """Two feet (a trot) cannot hold the moment about their line: the least-squares forces
+    still carry the whole weight on those two feet, and the moments about the other axes."""
+    e = Go2Arx5()
+    model = e.pinocchio_model()
+    data = model.createData()
+    q = pm.configuration(e.standing_base_transform(), e.default_joint_positions())
+    ids = [model.getFrameId(e.foot_frames[i]) for i in (0, 3)]  # FL, RR
+    tau, f = statics.standing_torques(model, data, q, ids)
+    assert np.all(np.isfinite(tau)) and np.all(np.isfinite(f))
+    assert f.reshape(2, 3).sum(axis=0) == pytest.approx([0.0, 0.0, 18.877 * 9.81], abs=1e-4)
+    feet = np.array([data.oMf[i].translation for i in ids])
+    line = (feet[1] - feet[0]) / np.linalg.norm(feet[1] - feet[0])
+    com = pin.centerOfMass(model, data, q)
+    residual = sum(np.cross(p - com, fi) for p, fi in zip(feet, f.reshape(2, 3)))  # about the CoM [N m]
+    assert np.linalg.norm(residual - (residual @ line) * line) < 1e-6  # balanced but along the line
+    assert abs(residual @ line) > 0.5  # the default CoM is 2.6 cm off the diagonal: about 5 N m left
 
 
 def test_torques_are_clipped_to_the_published_limits():

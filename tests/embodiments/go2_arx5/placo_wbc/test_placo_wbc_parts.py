@@ -75,6 +75,21 @@ def test_leg_odometry_recovers_the_base_pose_from_the_stance_feet(T_W_base, q, d
     np.testing.assert_allclose(odo.at(0.9), T)
 
 
+@settings(max_examples=30)
+@given(T_W_base=base_poses, q=joint_configs, pair=st.sampled_from([(0, 3), (1, 2)]))
+def test_leg_odometry_on_two_feet_takes_the_tilt_of_the_imu_and_the_rest_from_the_feet(T_W_base, q, pair):
+    """A trot stands on a diagonal pair: the IMU's tilt and the two feet give the exact pose;
+    without an IMU it is refused (the roll about the feet's line is open)."""
+    model, anchors = _feet_anchors(T_W_base, q)
+    stance = np.zeros(4, dtype=bool)
+    stance[list(pair)] = True
+    anchors[~stance] += 0.2  # the swinging pair's anchors are not used
+    odo = LegOdometry(model, E.foot_frames, imu_time_constant_s=0.15)
+    np.testing.assert_allclose(odo.update(1.0, q, anchors, stance, _down(T_W_base[:3, :3])), T_W_base, atol=1e-9)
+    with pytest.raises(ValueError, match="IMU"):
+        odo.update(1.02, q, anchors, stance)
+
+
 def _feet_anchors(T_W_base, q):
     model = E.pinocchio_model()
     data = model.createData()

@@ -1,0 +1,90 @@
+"""Walking with the hand on a moving target: ``placo_wbc``'s trot against its crawl (Go2 + ARX5).
+
+On the floor scene the hand first reaches down to the kettlebell push's pose (finger tips 6 cm
+above the floor, 0.45 m ahead of the base, pointing 60 deg down), then the target moves
+``--distance`` metres straight ahead at each ``--speeds`` value and stops. Both gaits run the
+same targets; the crawl (``gait = "crawl"``, the baseline) is measured in the same run.
+
+Per gait and speed it prints the mean and 95th-percentile TCP position error [cm] while the
+target moves, how far the base got [m] against how far the target went, the steps taken, and
+whether the robot fell; then the ratio of the crawl's mean error to the trot's.
+
+Run: ``python benchmarks/walk_tracking.py [--speeds 0.05,0.1,0.2] [--distance 0.8]
+[--options JSON]`` (``--options``: extra controller options for both gaits).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+from pydantic import ValidationError
+
+from embodiments.go2_arx5.floor import floor_scene
+from embodiments.go2_arx5.placo_wbc.config import PlacoWbcOptions
+from embodiments.go2_arx5.placo_wbc.controller import PlacoWbc
+from embodiments.go2_arx5.placo_wbc.floor_run import run
+from policies.scripted.poses import tcp_forward
+
+REACH_S = 3.0  # the hand moves down to the push pose [s]
+SETTLE_S = 1.0  # then holds it before the target starts moving [s]
+PUSH_POSE = dict(x_m=0.45, z_m=0.06, pitch_rad=np.radians(60.0))
+
+
+def walk(options: PlacoWbcOptions, speed: float, distance: float) -> dict:
+    """One walk (module docstring); returns its figures."""
+    scene = floor_scene()
+    controller = PlacoWbc(options, embodiment=scene.embodiment)
+    T_start = scene.actuator.T_world_tcp()
+    T_push = tcp_forward(0.0, [PUSH_POSE["x_m"], 0.0, PUSH_POSE["z_m"]], PUSH_POSE["pitch_rad"])
+    t_move = REACH_S + SETTLE_S
+    moving_s = distance / speed
+
+    def target(t: float) -> np.ndarray:
+        T = T_push.copy()
+        if t < REACH_S:
+            T[:3, 3] = T_start[:3, 3] + (t / REACH_S) * (T_push[:3, 3] - T_start[:3, 3])
+        T[0, 3] += float(np.clip((t - t_move) * speed, 0.0, distance))
+        return T
+
+    x0 = scene.actuator.T_world_base()[0, 3]
+    log = run(scene, controller, target, t_move + moving_s + 2.0)
+    t = np.array(log.t)
+    errors = log.position_errors()[(t > t_move) & (t < t_move + moving_s)]
+    return {
+        "mean_cm": 100.0 * float(errors.mean()),
+        "p95_cm": 100.0 * float(np.percentile(errors, 95)),
+        "base_m": float(scene.actuator.T_world_base()[0, 3] - x0),
+        "steps": controller.gait.steps_taken,
+        "fell": controller.last_hold_reason.startswith("fallen"),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--speeds", default="0.05,0.1,0.2", help="target speeds [m/s], comma-separated")
+    parser.add_argument("--distance", type=float, default=0.8, help="how far the target moves [m]")
+    parser.add_argument("--options", default="{}", help="extra placo_wbc options as a JSON object")
+    args = parser.parse_args()
+    try:
+        extra = json.loads(args.options)
+        gaits = {g: PlacoWbcOptions.model_validate({**extra, "stepping": True, "gait": g}) for g in ("crawl", "trot")}
+    except (ValueError, ValidationError) as exc:
+        raise SystemExit(f"--options: {exc}") from None
+    speeds = [float(v) for v in args.speeds.split(",")]
+    print(f"target: {args.distance} m ahead; errors while it moves; crawl = baseline")
+    print(f"{'gait':6s} {'m/s':>5s} {'mean cm':>8s} {'p95 cm':>7s} {'base m':>7s} {'steps':>6s}  fell")
+    results = {}
+    for speed in speeds:
+        for name, options in gaits.items():
+            r = results[name, speed] = walk(options, speed, args.distance)
+            print(f"{name:6s} {speed:5.2f} {r['mean_cm']:8.2f} {r['p95_cm']:7.2f} {r['base_m']:7.2f} {r['steps']:6d}  "
+                  f"{'yes' if r['fell'] else 'no'}", flush=True)  # fmt: skip
+    for speed in speeds:
+        crawl, trot = results["crawl", speed], results["trot", speed]
+        print(f"{speed:.2f} m/s: crawl / trot mean error = {crawl['mean_cm'] / trot['mean_cm']:.1f}x")
+
+
+if __name__ == "__main__":
+    main()
