@@ -16,6 +16,12 @@ def tcp_down(yaw: float, p) -> np.ndarray:
     return geo.make_transform(geo.yaw_rotation(yaw) @ R_TCP_DOWN, np.asarray(p, float))
 
 
-def tcp_forward(yaw: float, p) -> np.ndarray:
-    """Level TCP pose at ``p`` [m] pointing along ``(cos yaw, sin yaw, 0)``."""
-    return geo.make_transform(geo.yaw_rotation(yaw) @ R_TCP_FORWARD, np.asarray(p, float))
+def tcp_forward(yaw: float, p, pitch: float = 0.0) -> np.ndarray:
+    """TCP pose at ``p`` [m] pointing along ``(cos yaw cos pitch, sin yaw cos pitch, -sin pitch)``:
+    level for ``pitch`` 0, tipped down by ``pitch`` [rad] (fingers still closing along the
+    horizontal)."""
+    c, s = np.cos(pitch), np.sin(pitch)
+    tip_down = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])  # about the task y axis
+    return geo.make_transform(geo.yaw_rotation(yaw) @ tip_down @ R_TCP_FORWARD, np.asarray(p, float))
+
+

@@ -1,8 +1,9 @@
 """Scripted expert for ``kettlebell_push``: push the kettlebell to the goal with the closed fingers.
 
 Reads ``kettlebell_pose``, ``goal_position``, ``kettlebell_radius``, ``kettlebell_height``
-(task frame, see :mod:`tasks.kettlebell_push.task`). The TCP is level, pointing along the push
-direction ``u`` (from the kettlebell to the goal), fingers closed, at :data:`PUSH_HEIGHT_M`;
+(task frame, see :mod:`tasks.kettlebell_push.task`). The TCP points along the push
+direction ``u`` (from the kettlebell to the goal) and down by :data:`PUSH_PITCH_RAD`, fingers
+closed, at :data:`PUSH_HEIGHT_M`;
 the finger tips touch the bell.
 
 Phases:
@@ -33,6 +34,9 @@ from policies.scripted.poses import tcp_forward
 
 CLOSED_M = 0.0
 PUSH_HEIGHT_M = 0.06  # TCP (finger tip) height above the floor
+#: the gripper points forward and this much down [rad]: the finger tips push low while the
+#: wrist stays high (an arm on a legged robot cannot hold a level gripper 6 cm above the floor)
+PUSH_PITCH_RAD = np.radians(60.0)
 CLEAR_HEIGHT_M = 0.06  # above the kettlebell's top while moving over it
 STANDOFF_M = 0.1  # finger tips this far behind the bell surface before a push
 PUSH_SPEED_M_S = 0.2
@@ -96,9 +100,9 @@ class PushBehaviour(Behaviour):
         plan = self.new_plan(obs)
         here = plan.last.T[:3, 3]
         if here[2] < clear - 0.005:
-            self.move(plan, tcp_forward(yaw, [here[0], here[1], clear]), CLOSED_M)
-        self.move(plan, tcp_forward(yaw, [start[0], start[1], clear]), CLOSED_M)
-        self.move(plan, tcp_forward(yaw, [start[0], start[1], PUSH_HEIGHT_M]), CLOSED_M).hold(0.2)
+            self.move(plan, tcp_forward(yaw, [here[0], here[1], clear], PUSH_PITCH_RAD), CLOSED_M)
+        self.move(plan, tcp_forward(yaw, [start[0], start[1], clear], PUSH_PITCH_RAD), CLOSED_M)
+        self.move(plan, tcp_forward(yaw, [start[0], start[1], PUSH_HEIGHT_M], PUSH_PITCH_RAD), CLOSED_M).hold(0.2)
         self.plan = plan
         return plan
 
@@ -120,7 +124,7 @@ class PushBehaviour(Behaviour):
         # the tip moves with the kettlebell: it has `remaining` to go, the command `lead` less
         travel = max(remaining - max(0.0, lead), 0.0)
         yaw = float(np.arctan2(to_centre[1], to_centre[0]))
-        plan = Plan(obs.t, tcp_forward(yaw, p0), CLOSED_M, v0=v)
+        plan = Plan(obs.t, tcp_forward(yaw, p0, PUSH_PITCH_RAD), CLOSED_M, v0=v)
         horizon = self.horizon_steps * self.step_dt_s
         speed = float(np.linalg.norm(v))
         if travel < speed * horizon:
