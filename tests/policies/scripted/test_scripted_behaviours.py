@@ -15,7 +15,7 @@ from core.values import Observation
 from policies.scripted.config import ScriptedOptions
 from policies.scripted.cup import MAX_GRASP_SKEW_RAD, choose_grasp_yaw, plan_grasp
 from policies.scripted.policy import BEHAVIOURS, ScriptedPolicy
-from policies.scripted.poses import tcp_down
+from policies.scripted.poses import tcp_down, tcp_forward
 from policies.scripted.push import around_angle
 from policies.scripted.toss import GRAVITY_M_S2, release_speed
 
@@ -57,6 +57,17 @@ def test_tcp_orientations_follow_the_umi_convention():
     np.testing.assert_allclose(R_TCP_DOWN[:, 2], [0, 0, -1])  # fingers point down
     np.testing.assert_allclose(R_TCP_FORWARD[:, 2], [1, 0, 0])  # fingers point along +x
     np.testing.assert_allclose(R_TCP_FORWARD[:, 1], [0, 0, -1])  # TCP y is down
+
+
+@given(st.floats(-np.pi, np.pi), st.floats(-1.5, 1.5))
+def test_tcp_forward_points_along_its_yaw_and_down_by_its_pitch_fingers_closing_level(yaw, pitch):
+    T = tcp_forward(yaw, [0.1, 0.2, 0.3], pitch)
+    assert geo.is_rigid(T)
+    np.testing.assert_allclose(T[:3, 3], [0.1, 0.2, 0.3])
+    c = np.cos(pitch)
+    np.testing.assert_allclose(T[:3, 2], [np.cos(yaw) * c, np.sin(yaw) * c, -np.sin(pitch)], atol=1e-12)
+    assert abs(T[2, 0]) < 1e-12  # the fingers close along a horizontal line
+    np.testing.assert_allclose(tcp_forward(yaw, np.zeros(3))[:3, :3], geo.yaw_rotation(yaw) @ R_TCP_FORWARD, atol=1e-12)
 
 
 @given(st.floats(-np.pi, np.pi))
