@@ -213,10 +213,18 @@ class PushingRecipe(_Section):
 
 
 class UmiFileSource(_Section):
-    """Recorded TCP trajectories (.npz: ee_pos, ee_axis_angle, episode_ends, frequency_hz = 200)."""
+    """Recorded TCP trajectories (.npz: ee_pos, ee_axis_angle, episode_ends, frequency_hz = 200):
+    one file or a list of files (each placed by its own stance)."""
 
-    path: Path | None = None
+    path: Path | list[Path] | None = None
     lead_in_s: float = Field(1.0, ge=0.0, description="blend from the robot's start pose to the first recorded pose [s]")
+
+    @property
+    def files(self) -> list[Path]:
+        """The recorded files, in order (none without ``path``)."""
+        if self.path is None:
+            return []
+        return list(self.path) if isinstance(self.path, list) else [self.path]
 
 
 class TrajectoryConfig(_Section):

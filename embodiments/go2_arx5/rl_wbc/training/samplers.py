@@ -12,7 +12,7 @@ from) the robot's nominal start TCP pose ``T_start`` (default stance at the orig
 * **pushing** (facts: 200 x 10 s): down from the start pose to ``height_m`` in ``descend_s``
   (minimum jerk), then straight along +x at constant speed for a distance uniform in
   ``distance_range_m``, orientation held.
-* **umi**: a ``.npz`` of recorded TCP trajectories (see :func:`load_recorded`), placed by
+* **umi**: ``.npz`` files of recorded TCP trajectories (see :func:`load_recorded`), each placed by
   :func:`anchor_recorded` and preceded by a ``lead_in_s`` blend from ``T_start``. A file that
   carries ``T_task_stance`` (the floor frame under the legged robot where its task stands one,
   written by ``mobilize record-trajectories``) is moved rigidly so the trajectories sit where
@@ -218,8 +218,8 @@ def build_bank(cfg: TrajectoryConfig, T_start: np.ndarray, T_world_stance: np.nd
     for _ in range(cfg.pushing.count):
         items.append(pushing_trajectory(rng, cfg.pushing, T_start))
         sources.append("pushing")
-    if cfg.umi.path is not None:
-        recorded = placed_recordings(cfg.umi.path, T_start, cfg.umi.lead_in_s, T_world_stance)
+    for path in cfg.umi.files:
+        recorded = placed_recordings(path, T_start, cfg.umi.lead_in_s, T_world_stance)
         items.extend(recorded)
         sources.extend(["umi"] * len(recorded))
     return TrajectoryBank.from_list(items, sources)

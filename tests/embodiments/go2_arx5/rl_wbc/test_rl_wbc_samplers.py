@@ -176,3 +176,21 @@ def test_a_placed_umi_source_enters_the_bank_placed(tmp_path):
                            umi={"path": rec, "lead_in_s": 0.0})  # fmt: skip
     bank = build_bank(cfg, T_START, T_FLOOR)
     np.testing.assert_allclose(bank.positions[0, :40], np.tile([0.5, 0.0, 0.7], (40, 1)), atol=1e-6)
+
+
+def test_several_umi_files_enter_the_bank_each_placed_by_its_own_stance(tmp_path):
+    pos = np.tile([0.0, 0.0, 0.5], (40, 1))
+    table = save_recorded(tmp_path / "table.npz", [(pos, np.zeros((40, 3)))],
+                          geo.make_transform(np.eye(3), np.array([-0.5, 0.0, -0.2])))  # fmt: skip
+    floor = save_recorded(tmp_path / "floor.npz", [(pos, np.zeros((40, 3)))] * 2,
+                          geo.make_transform(np.eye(3), np.array([-0.3, 0.1, 0.0])))  # fmt: skip
+    cfg = TrajectoryConfig(random=RandomRecipe(count=0), pushing=PushingRecipe(count=0),
+                           umi={"path": [table, floor], "lead_in_s": 0.0})  # fmt: skip
+    assert cfg.umi.files == [table, floor]
+    bank = build_bank(cfg, T_START, T_FLOOR)
+    assert bank.sources.tolist() == ["umi"] * 3
+    np.testing.assert_allclose(bank.positions[0, :40], np.tile([0.5, 0.0, 0.7], (40, 1)), atol=1e-6)
+    np.testing.assert_allclose(bank.positions[1, :40], np.tile([0.3, -0.1, 0.5], (40, 1)), atol=1e-6)
+    np.testing.assert_array_equal(bank.positions[1], bank.positions[2])
+    single = TrajectoryConfig(random=RandomRecipe(count=0), pushing=PushingRecipe(count=0), umi={"path": table})
+    assert single.umi.files == [table]
