@@ -81,3 +81,26 @@ def test_feedforward_and_velocity_targets_are_sent():
     assert np.abs(cmd.torque[:12]).max() > 1.0  # static leg torques [N m]
     assert np.abs(cmd.velocity[12:]).max() > 0.01  # the arm moves along the circle [rad/s]
     assert controller.preview_offsets[-1] == pytest.approx(0.02)
+
+
+def _ik_reach_error(T_target, iterations=300):
+    """The IK alone, solved to convergence on the default stance: how far the TCP stays off."""
+    scene = floor_scene()
+    controller = PlacoWbc(PlacoWbcOptions(), embodiment=scene.embodiment)
+    controller.reset(scene.actuator.read_state(0.0))
+    controller.ik.set_tcp_target(T_target)
+    for _ in range(iterations):
+        controller.ik.set_base_reference(controller.gait.base_reference())
+        controller.ik.solve()
+    return float(np.linalg.norm(controller.ik.frame("tcp")[:3, 3] - T_target[:3, 3]))
+
+
+def test_the_push_pose_is_in_reach_pointing_down_and_out_of_reach_level():
+    """Why the scripted push points the gripper down: 6 cm above the floor, 0.45 m ahead of the
+    base, the ARX5 on the Go2 reaches the tips with the gripper 60 deg down but not level."""
+    from policies.scripted.poses import tcp_forward
+    from policies.scripted.push import PUSH_HEIGHT_M, PUSH_PITCH_RAD
+
+    p = [0.45, 0.0, PUSH_HEIGHT_M]  # the floor scene's world: base above the origin
+    assert _ik_reach_error(tcp_forward(0.0, p, PUSH_PITCH_RAD)) < 0.005
+    assert _ik_reach_error(tcp_forward(0.0, p)) > 0.04
