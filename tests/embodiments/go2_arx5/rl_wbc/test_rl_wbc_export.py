@@ -179,13 +179,17 @@ def test_shipped_policy_loads_with_the_default_options():
     assert SHIPPED_POLICY.stat().st_size < 200_000
 
 
-def test_the_policy_trained_with_umi_trajectories_ships_beside_its_config():
+@pytest.mark.parametrize("name", ["cpu_small_umi", "cpu_small_umi_cup"])
+def test_the_policies_trained_with_umi_trajectories_ship_beside_their_configs(name):
     assets = SHIPPED_POLICY.parent
-    path = assets / "cpu_small_umi_policy.npz"
+    path = assets / f"{name}_policy.npz"
     c = RlWbc(RlWbcOptions(policy=path), embodiment=EMB)
-    assert c.policy.spec.trained["config"] == "cpu_small_umi"
+    assert c.policy.spec.trained["config"] == name
     assert c.layout == ObservationLayout() and path.stat().st_size < 200_000
-    training_config = assets.parent / "training" / "configs" / "cpu_small_umi.toml"
-    assert (assets / "cpu_small_umi.toml").read_text() == training_config.read_text()
-    # the shipped actor is the config's last iteration
-    assert c.policy.spec.trained["iteration"] == load_training_config(training_config).runner.max_iterations - 1
+    training_config = assets.parent / "training" / "configs" / f"{name}.toml"
+    assert (assets / f"{name}.toml").read_text() == training_config.read_text()
+    # the shipped actor is the config's last iteration, and its curve runs to it
+    last = load_training_config(training_config).runner.max_iterations - 1
+    assert c.policy.spec.trained["iteration"] == last
+    curve = (assets / f"{name}_curve.csv").read_text().splitlines()
+    assert curve[0].startswith("iteration,") and int(curve[-1].split(",")[0]) == last

@@ -113,6 +113,18 @@ def test_ablation_configs_change_only_their_switch():
         assert config.runner == umi.runner.model_copy(update={"max_iterations": 1000})
 
 
+def test_the_cup_continuation_adds_the_cup_recordings_and_longer_episodes_only():
+    umi = load_training_config(CONFIGS / "cpu_small_umi.toml")
+    cup = load_training_config(CONFIGS / "cpu_small_umi_cup.toml")
+    assert [p.name for p in cup.trajectories.umi.files] == ["toss_train.npz", "cup_train.npz"]
+    assert cup.trajectories.umi.files[0] == umi.trajectories.umi.path
+    assert cup.env == umi.env.model_copy(update={"episode_length_s": 17.0})
+    assert cup.runner.eval_episode_s == 17.0 and cup.runner.max_iterations > umi.runner.max_iterations
+    same = cup.model_copy(update={"name": umi.name, "env": umi.env, "runner": umi.runner, "trajectories": umi.trajectories})
+    assert same == umi
+    assert cup.trajectories.random == umi.trajectories.random and cup.trajectories.pushing == umi.trajectories.pushing
+
+
 def test_a_run_from_an_extending_config_keeps_the_resolved_config(tmp_path):
     child = tmp_path / "child.toml"
     child.write_text(f'extends = "{SMOKE}"\nname = "child"\n[env]\npreview = false\n')
