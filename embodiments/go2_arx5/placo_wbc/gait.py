@@ -39,6 +39,21 @@ def feet_frame(anchors: np.ndarray) -> tuple[np.ndarray, float]:
     return anchors[:, :2].mean(axis=0), float(np.arctan2(d[1], d[0]))
 
 
+def stance_in_feet_frame(
+    T_floor_base: np.ndarray, feet_floor: np.ndarray, com_floor: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A standing pose (base ``(4, 4)``, feet ``(4, 3)``, CoM ``(3,)``, on a floor at ``z = 0``)
+    in its own feet frame (:func:`feet_frame`, on the floor): ``(T_feet_base, feet, com)``."""
+    c, yaw = feet_frame(feet_floor)
+    T_floor_feet = geo.make_transform(geo.yaw_rotation(yaw), np.array([c[0], c[1], 0.0]))
+    T_feet_floor = geo.invert_transform(T_floor_feet)
+    return (
+        geo.relative_transform(T_floor_feet, T_floor_base),
+        geo.transform_points(T_feet_floor, feet_floor),
+        geo.transform_points(T_feet_floor, com_floor),
+    )
+
+
 def inside(point: np.ndarray, polygon: np.ndarray, margin: float) -> bool:
     """Whether ``point`` ``(2,)`` lies inside the convex ``polygon`` ``(k, 2)`` by ``margin`` [m]."""
     c = polygon.mean(axis=0)
@@ -58,11 +73,8 @@ class CrawlGait:
 
     def __init__(self, options: PlacoWbcOptions, T_floor_base: np.ndarray, feet_floor: np.ndarray, com_floor: np.ndarray) -> None:
         self.options = options
-        c0, yaw0 = feet_frame(feet_floor)
-        T_feet0 = geo.make_transform(geo.yaw_rotation(yaw0), np.array([c0[0], c0[1], 0.0]))
-        self.T_feet_base = geo.relative_transform(T_feet0, T_floor_base)  #: base in the feet frame
-        self.feet_in_frame = geo.transform_points(geo.invert_transform(T_feet0), feet_floor)  # (4, 3)
-        self.com_in_frame = geo.transform_points(geo.invert_transform(T_feet0), com_floor)  #: default-pose CoM
+        #: the default pose in its feet frame: base (4, 4), feet (4, 3), CoM (3,)
+        self.T_feet_base, self.feet_in_frame, self.com_in_frame = stance_in_feet_frame(T_floor_base, feet_floor, com_floor)
         self.anchors = np.zeros((4, 3))
         self.stance = np.ones(4, dtype=bool)  #: feet on the ground (for the base estimate)
         self.phase = "idle"  #: "idle", "shift" or "swing"

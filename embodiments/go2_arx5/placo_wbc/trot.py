@@ -43,7 +43,7 @@ import numpy as np
 
 from core import geometry as geo
 from embodiments.go2_arx5.placo_wbc.config import PlacoWbcOptions
-from embodiments.go2_arx5.placo_wbc.gait import feet_frame
+from embodiments.go2_arx5.placo_wbc.gait import feet_frame, stance_in_feet_frame
 
 PAIRS = ((0, 3), (1, 2))  # (FL, RR), (FR, RL)
 
@@ -55,11 +55,8 @@ class TrotGait:
 
     def __init__(self, options: PlacoWbcOptions, T_floor_base: np.ndarray, feet_floor: np.ndarray, com_floor: np.ndarray) -> None:
         self.options = options
-        c0, yaw0 = feet_frame(feet_floor)
-        T_feet0 = geo.make_transform(geo.yaw_rotation(yaw0), np.array([c0[0], c0[1], 0.0]))
-        self.T_feet_base = geo.relative_transform(T_feet0, T_floor_base)  #: base in the feet frame
-        self.feet_in_frame = geo.transform_points(geo.invert_transform(T_feet0), feet_floor)  # (4, 3)
-        self.com_in_frame = geo.transform_points(geo.invert_transform(T_feet0), com_floor)  #: default-pose CoM
+        #: the default pose in its feet frame: base (4, 4), feet (4, 3), CoM (3,)
+        self.T_feet_base, self.feet_in_frame, self.com_in_frame = stance_in_feet_frame(T_floor_base, feet_floor, com_floor)
         self.anchors = np.zeros((4, 3))
         self.stance = np.ones(4, dtype=bool)  #: feet on the ground (for the base estimate)
         self.phase = "idle"  #: "idle", "start", "swing" or "double_support"
