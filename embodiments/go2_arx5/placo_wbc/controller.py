@@ -95,7 +95,6 @@ class PlacoWbc(Controller):
     def _reset_episode(self) -> None:
         self._fallen = ""
         self._T_W_base_measured: np.ndarray | None = None
-        self._q_measured: np.ndarray | None = None
         self._stand_up: tuple[float, np.ndarray] | None = None
         self._last_target_p: np.ndarray | None = None
         self._held_T_W_tcp: np.ndarray | None = None
@@ -140,7 +139,6 @@ class PlacoWbc(Controller):
             return self._damped_hold(state, self._fallen)
         if self._stand_up is not None:
             return self._stand_up_step(state)
-        self._q_measured = np.asarray(state.q, dtype=np.float64)
         self._T_W_base_measured = self.leg_odometry.update(state.t, state.q, self.gait.anchors, self.gait.stance,
                                                            state.gravity_base if o.imu_tilt else None)  # fmt: skip
 
@@ -170,7 +168,7 @@ class PlacoWbc(Controller):
         goal = self._base_goal(T_W_target) if goal_from_target and self.options.stepping else None
         feet_measured = None
         if self._T_W_base_measured is not None:
-            feet_measured = geo.transform_points(self._T_W_base_measured, self.leg_odometry.feet_in_base(self._q_measured))
+            feet_measured = geo.transform_points(self._T_W_base_measured, self.leg_odometry.feet_base)
         feet_targets, polygon, com_target = self.gait.update(self.dt, goal, self.ik.com_world()[:2], feet_measured)
         self.ik.set_feet(feet_targets)
         d = com_target - self._com_reference

@@ -53,6 +53,7 @@ class LegOdometry:
         self.history: deque[tuple[float, np.ndarray]] = deque()
         self._tilt_bias = np.zeros(3)  # low-passed tilt difference IMU - feet fit, rotation vector in W
         self._last_t: float | None = None
+        self.feet_base = np.zeros((len(foot_frames), 3))  #: the feet in the base frame at the last update [m]
 
     def reset(self) -> None:
         self.history.clear()
@@ -70,7 +71,7 @@ class LegOdometry:
         """``T_W_base`` ``(4, 4)`` at time ``t`` [s] from joints ``(18,)``, anchors ``(4, 3)`` in
         ``W`` and the stance mask ``(4,)``, its tilt corrected by ``gravity_base`` ``(3,)`` (the
         IMU's gravity direction in the base frame) when given; also recorded for :meth:`at`."""
-        feet_b = self.feet_in_base(q_joints)
+        feet_b = self.feet_base = self.feet_in_base(q_joints)
         if np.count_nonzero(stance) < 3:  # two feet (a trot) leave the roll about their line open
             if gravity_base is None:
                 raise ValueError("leg odometry on fewer than three stance feet needs the IMU's gravity")
