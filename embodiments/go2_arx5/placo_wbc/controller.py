@@ -45,7 +45,7 @@ from embodiments.go2_arx5.embodiment import Go2Arx5
 from embodiments.go2_arx5.placo_wbc import safety
 from embodiments.go2_arx5.placo_wbc.config import PlacoWbcOptions
 from embodiments.go2_arx5.placo_wbc.estimator import LegOdometry, level_rotation, task_in_world
-from embodiments.go2_arx5.placo_wbc.gait import CrawlGait
+from embodiments.go2_arx5.placo_wbc.gait import CrawlGait, planar_frame
 from embodiments.go2_arx5.placo_wbc.ik import WholeBodyIK
 from embodiments.go2_arx5.placo_wbc.reference import rate_limited
 from embodiments.go2_arx5.placo_wbc.trot import TrotGait
@@ -176,8 +176,7 @@ class PlacoWbc(Controller):
         step = (self.options.com_max_speed_m_s + self.gait.speed) * self.dt  # a trotting body carries its CoM
         self._com_reference = com_target if n <= step else self._com_reference + d * (step / n)
         self.ik.set_support(polygon, self._com_reference)
-        crawling = self.gait.walking and self.options.gait == "crawl"  # a trot keeps the hand on its target
-        self.ik.set_tcp_weight_scale(self.options.walking_tcp_weight_scale if crawling else 1.0)
+        self.ik.set_tcp_weight_scale(self.gait.tcp_weight_scale)
         self.ik.set_base_reference(self.gait.base_reference())
         o = self.options
         self._T_W_reference = rate_limited(
@@ -197,7 +196,7 @@ class PlacoWbc(Controller):
         """Feet-frame pose (x, y, yaw) in ``W`` that puts the target at the comfortable reach."""
         o = self.options
         c, yaw = self.gait.frame()
-        T_feet = geo.make_transform(geo.yaw_rotation(yaw), np.array([c[0], c[1], 0.0]))
+        T_feet = planar_frame(c, yaw)
         p = geo.transform_points(geo.invert_transform(T_feet), T_W_target[:3, 3])
         reach = self.gait.T_feet_base[:2, 3] + np.array([o.reach_x_m, 0.0])
         bearing = float(np.arctan2(p[1] - self.gait.T_feet_base[1, 3], p[0] - self.gait.T_feet_base[0, 3]))

@@ -72,15 +72,15 @@ class LegOdometry:
         ``W`` and the stance mask ``(4,)``, its tilt corrected by ``gravity_base`` ``(3,)`` (the
         IMU's gravity direction in the base frame) when given; also recorded for :meth:`at`."""
         feet_b = self.feet_base = self.feet_in_base(q_joints)
-        if np.count_nonzero(stance) < 3:  # two feet (a trot) leave the roll about their line open
+        on, feet = anchors[stance], feet_b[stance]
+        if len(on) < 3:  # two feet (a trot) leave the roll about their line open
             if gravity_base is None:
                 raise ValueError("leg odometry on fewer than three stance feet needs the IMU's gravity")
-            T = _two_feet_fit(anchors[stance], feet_b[stance], np.asarray(gravity_base, dtype=np.float64))
+            T = _two_feet_fit(on, feet, np.asarray(gravity_base, dtype=np.float64))
         else:
-            T = np.array(placo.optimal_transformation(anchors[stance], feet_b[stance]))
-        if gravity_base is not None and np.count_nonzero(stance) >= 3:
-            R = self._imu_corrected(t, T[:3, :3], np.asarray(gravity_base, dtype=np.float64))
-            T = geo.make_transform(R, anchors[stance].mean(axis=0) - R @ feet_b[stance].mean(axis=0))
+            T = np.array(placo.optimal_transformation(on, feet))
+            if gravity_base is not None:
+                T = _centred(self._imu_corrected(t, T[:3, :3], np.asarray(gravity_base, dtype=np.float64)), on, feet)
         self.history.append((t, T))
         while self.history and self.history[0][0] < t - HISTORY_S:
             self.history.popleft()
@@ -120,8 +120,13 @@ def _two_feet_fit(anchors: np.ndarray, feet_b: np.ndarray, gravity_base: np.ndar
     R_level = level_rotation(gravity_base)
     a = anchors[1, :2] - anchors[0, :2]
     b = (R_level @ (feet_b[1] - feet_b[0]))[:2]
-    R = geo.yaw_rotation(math.atan2(a[1], a[0]) - math.atan2(b[1], b[0])) @ R_level
-    return geo.make_transform(R, anchors.mean(axis=0) - R @ feet_b.mean(axis=0))
+    return _centred(geo.yaw_rotation(math.atan2(a[1], a[0]) - math.atan2(b[1], b[0])) @ R_level, anchors, feet_b)
+
+
+def _centred(R_W_base: np.ndarray, anchors: np.ndarray, feet_b: np.ndarray) -> np.ndarray:
+    """``T_W_base`` with rotation ``R_W_base`` that puts the feet's centroid (base frame,
+    ``(k, 3)``) on the anchors' centroid (``W``, ``(k, 3)``)."""
+    return geo.make_transform(R_W_base, anchors.mean(axis=0) - R_W_base @ feet_b.mean(axis=0))
 
 
 def task_in_world(T_W_base_at_stamp: np.ndarray, T_task_base: np.ndarray) -> np.ndarray:

@@ -39,13 +39,17 @@ def feet_frame(anchors: np.ndarray) -> tuple[np.ndarray, float]:
     return anchors[:, :2].mean(axis=0), float(np.arctan2(d[1], d[0]))
 
 
+def planar_frame(centre: np.ndarray, yaw: float, z: float = 0.0) -> np.ndarray:
+    """``(4, 4)`` frame at ``(centre[0], centre[1], z)`` [m] turned by ``yaw`` [rad] about z."""
+    return geo.make_transform(geo.yaw_rotation(yaw), np.array([centre[0], centre[1], z]))
+
+
 def stance_in_feet_frame(
     T_floor_base: np.ndarray, feet_floor: np.ndarray, com_floor: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A standing pose (base ``(4, 4)``, feet ``(4, 3)``, CoM ``(3,)``, on a floor at ``z = 0``)
     in its own feet frame (:func:`feet_frame`, on the floor): ``(T_feet_base, feet, com)``."""
-    c, yaw = feet_frame(feet_floor)
-    T_floor_feet = geo.make_transform(geo.yaw_rotation(yaw), np.array([c[0], c[1], 0.0]))
+    T_floor_feet = planar_frame(*feet_frame(feet_floor))
     T_feet_floor = geo.invert_transform(T_floor_feet)
     return (
         geo.relative_transform(T_floor_feet, T_floor_base),
@@ -97,15 +101,18 @@ class CrawlGait:
     #: the crawl moves the body only with the feet: the CoM target never runs away
     speed = 0.0
 
+    @property
+    def tcp_weight_scale(self) -> float:
+        """Scale of the IK's TCP weights: lowered while a foot is moved (``walking_tcp_weight_scale``)."""
+        return self.options.walking_tcp_weight_scale if self.walking else 1.0
+
     def frame(self) -> tuple[np.ndarray, float]:
         """Centre ``(2,)`` [m] and yaw [rad] of the feet frame in ``W``."""
         return feet_frame(self.anchors)
 
     def T_W_feet(self, anchors: np.ndarray | None = None) -> np.ndarray:
         c, yaw = feet_frame(self.anchors if anchors is None else anchors)
-        return geo.make_transform(
-            geo.yaw_rotation(yaw), np.array([c[0], c[1], self.anchors[:, 2].mean() - self.feet_in_frame[:, 2].mean()])
-        )
+        return planar_frame(c, yaw, self.anchors[:, 2].mean() - self.feet_in_frame[:, 2].mean())
 
     def base_reference(self) -> np.ndarray:
         """``T_W_base`` of the default stance over the current anchors (the base task's target)."""
@@ -160,7 +167,7 @@ class CrawlGait:
         n = np.linalg.norm(d)
         step = d * min(1.0, o.max_step_m / n) if n > 1e-9 else np.zeros(2)
         turn = float(np.clip(dyaw, -o.max_step_yaw_rad, o.max_step_yaw_rad))
-        T_new = geo.make_transform(geo.yaw_rotation(yaw + turn), np.array([c[0] + step[0], c[1] + step[1], 0.0]))
+        T_new = planar_frame(c + step, yaw + turn)
         footholds = geo.transform_points(T_new, self.feet_in_frame)
         footholds[:, 2] = self.anchors[:, 2]  # flat ground: keep each foot's height
         self._footholds = footholds

@@ -43,7 +43,7 @@ import numpy as np
 
 from core import geometry as geo
 from embodiments.go2_arx5.placo_wbc.config import PlacoWbcOptions
-from embodiments.go2_arx5.placo_wbc.gait import feet_frame, stance_in_feet_frame
+from embodiments.go2_arx5.placo_wbc.gait import feet_frame, planar_frame, stance_in_feet_frame
 
 PAIRS = ((0, 3), (1, 2))  # (FL, RR), (FR, RL)
 
@@ -85,13 +85,15 @@ class TrotGait:
         """Horizontal speed of the body frame [m/s]."""
         return float(np.hypot(self.velocity[0], self.velocity[1]))
 
+    #: the hand keeps its full weight while trotting
+    tcp_weight_scale = 1.0
+
     def frame(self) -> tuple[np.ndarray, float]:
         """Centre ``(2,)`` [m] and yaw [rad] of the body frame in ``W``."""
         return self.body[:2].copy(), float(self.body[2])
 
     def _T_W_body(self, body: np.ndarray) -> np.ndarray:
-        z = self.anchors[:, 2].mean() - self.feet_in_frame[:, 2].mean()
-        return geo.make_transform(geo.yaw_rotation(body[2]), np.array([body[0], body[1], z]))
+        return planar_frame(body[:2], float(body[2]), self.anchors[:, 2].mean() - self.feet_in_frame[:, 2].mean())
 
     def base_reference(self) -> np.ndarray:
         """``T_W_base`` of the default stance in the body frame (the base task's target)."""
