@@ -20,8 +20,7 @@ def tcp_forward(yaw: float, p, pitch: float = 0.0) -> np.ndarray:
     """TCP pose at ``p`` [m] pointing along ``(cos yaw cos pitch, sin yaw cos pitch, -sin pitch)``:
     level for ``pitch`` 0, tipped down by ``pitch`` [rad] (fingers still closing along the
     horizontal)."""
-    c, s = np.cos(pitch), np.sin(pitch)
-    tip_down = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])  # about the task y axis
+    tip_down = geo.rotvec_to_matrix(np.array([0.0, pitch, 0.0]))  # about the task y axis: +x turns down
     return geo.make_transform(geo.yaw_rotation(yaw) @ tip_down @ R_TCP_FORWARD, np.asarray(p, float))
 
 
