@@ -16,7 +16,9 @@ class PlacoWbcOptions(BaseModel):
     rate_hz: float = Field(50.0, gt=0.0, description="control rate [Hz] (facts: 50 Hz)")
     motor_delay_s: float = Field(0.02, ge=0.0, description="motor latency to compensate [s]: the target is taken at now + this")
     tcp_position_weight: float = Field(1.0, gt=0.0, description="TCP position task weight")
-    tcp_orientation_weight: float = Field(0.3, ge=0.0, description="TCP orientation task weight")
+    tcp_orientation_weight: float = Field(
+        0.1, ge=0.0, description="TCP orientation task weight (low: in a fast swing the position goes first)"
+    )
     base_position_weight: float = Field(0.1, ge=0.0, description="pull of the base towards its place over the feet")
     base_height_weight: float = Field(1.0, ge=0.0, description="pull of the base towards the standing height")
     base_orientation_weight: float = Field(0.05, ge=0.0, description="pull of the base towards level, feet-aligned yaw")

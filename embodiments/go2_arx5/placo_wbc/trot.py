@@ -31,8 +31,8 @@ velocity, and the feet follow it.
   polygon is the four anchors (the swing feet's at lift-off): two stance feet are a line,
   which no CoM margin fits, so the trot relies on its short swings instead of static balance.
 * **Measured** (floor scene, the kettlebell push's hand pose 6 cm above the floor carried
-  0.8 m forward, ``benchmarks/walk_tracking.py``): mean TCP error 0.95 / 1.45 / 2.36 cm at
-  0.05 / 0.1 / 0.2 m/s, no fall; the crawl on the same targets 12.1 / 14.9 / 15.9 cm.
+  0.8 m forward, ``benchmarks/walk_tracking.py``): mean TCP error 0.95 / 1.43 / 2.31 cm at
+  0.05 / 0.1 / 0.2 m/s, no fall; the crawl on the same targets 12.0 / 13.6 / 14.6 cm.
 
 ``stepping`` switches stepping on; ``gait = "trot"`` picks this gait.
 """

@@ -230,8 +230,9 @@ def _hand_clearance(q: np.ndarray) -> float:
 @pytest.mark.parametrize("self_collision", [True, False])
 def test_ik_keeps_the_hand_off_the_body(self_collision):
     """A TCP target on the front right hip: with the constraint the gripper stops at the
-    margin; without it the IK drives the gripper into the hip."""
-    options = PlacoWbcOptions(self_collision=self_collision)
+    margin; without it the IK drives the gripper into the hip (with the orientation task at 0.3:
+    at the default 0.1 the unconstrained IK stalls 9 cm above the hip, which would prove nothing)."""
+    options = PlacoWbcOptions(self_collision=self_collision, tcp_orientation_weight=0.3)
     ik, _ = _standing_ik(options)
     target = ik.frame("tcp")
     target[:3, 3] = ik.frame("FR_hip")[:3, 3]
