@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from core import geometry as geo
 from embodiments.go2_arx5.floor import floor_scene
 from embodiments.go2_arx5.placo_wbc.config import PlacoWbcOptions
 from embodiments.go2_arx5.placo_wbc.controller import PlacoWbc
@@ -73,6 +74,36 @@ def test_previewing_the_motor_delay_reduces_the_tracking_error():
         _, _, log = _run(_circle_xz(), 5.0, PlacoWbcOptions(motor_delay_s=delay))
         errors[delay] = log.position_errors()[CONTROL_HZ:].mean()
     assert errors[0.02] < 0.8 * errors[0.0], errors
+
+
+def _swing(options, amplitude_m=0.1, pitch_rad=0.8, period_s=1.0, duration_s=3.0):
+    """A forward swing that also pitches the gripper by 0.8 rad: too fast for the arm to follow
+    both (the pitch alone needs 5 rad/s of wrist speed). Mean position [m] and orientation [deg]
+    errors after the first second."""
+    scene = floor_scene()
+    controller = PlacoWbc(options, embodiment=scene.embodiment)
+    T0 = scene.actuator.T_world_tcp()
+    w = 2.0 * np.pi / period_s
+
+    def target(t):
+        s = np.sin(w * t)
+        T = T0.copy()
+        T[0, 3] += amplitude_m * s
+        T[:3, :3] = geo.rotvec_to_matrix(np.array([0.0, pitch_rad * s, 0.0])) @ T0[:3, :3]
+        return T
+
+    log = run(scene, controller, target, duration_s)
+    return log.position_errors()[CONTROL_HZ:].mean(), np.degrees(log.orientation_errors())[CONTROL_HZ:].mean()
+
+
+def test_a_low_orientation_weight_lets_the_position_go_first_in_a_fast_swing():
+    """Why the default orientation weight is 0.1: where the arm cannot follow both, the TCP's
+    position is kept closer (measured 6.9 against 11.9 cm) and its orientation less (13.9
+    against 9.7 deg)."""
+    pos_low, orn_low = _swing(PlacoWbcOptions(tcp_orientation_weight=0.1))
+    pos_high, orn_high = _swing(PlacoWbcOptions(tcp_orientation_weight=0.3))
+    assert pos_low < 0.8 * pos_high, (pos_low, pos_high)
+    assert orn_low > orn_high, (orn_low, orn_high)
 
 
 def test_feedforward_and_velocity_targets_are_sent():
