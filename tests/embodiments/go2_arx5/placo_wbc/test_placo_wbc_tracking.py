@@ -14,7 +14,9 @@ from embodiments.go2_arx5.placo_wbc.floor_run import run
 CONTROL_HZ = 50
 
 
-def _run(target_offset, duration_s, options=None):
+def _run(target_offset, duration_s, options=None, target_rotvec=None):
+    """The start TCP pose moved by ``target_offset(t)`` [m] (world) and turned by
+    ``target_rotvec(t)`` [rad] (world axes, optional)."""
     scene = floor_scene()
     controller = PlacoWbc(options, embodiment=scene.embodiment)
     T0 = scene.actuator.T_world_tcp()
@@ -22,6 +24,8 @@ def _run(target_offset, duration_s, options=None):
     def target(t):
         T = T0.copy()
         T[:3, 3] += target_offset(t)
+        if target_rotvec is not None:
+            T[:3, :3] = geo.rotvec_to_matrix(target_rotvec(t)) @ T0[:3, :3]
         return T
 
     return scene, controller, run(scene, controller, target, duration_s)
@@ -80,19 +84,9 @@ def _swing(options, amplitude_m=0.1, pitch_rad=0.8, period_s=1.0, duration_s=3.0
     """A forward swing that also pitches the gripper by 0.8 rad: too fast for the arm to follow
     both (the pitch alone needs 5 rad/s of wrist speed). Mean position [m] and orientation [deg]
     errors after the first second."""
-    scene = floor_scene()
-    controller = PlacoWbc(options, embodiment=scene.embodiment)
-    T0 = scene.actuator.T_world_tcp()
     w = 2.0 * np.pi / period_s
-
-    def target(t):
-        s = np.sin(w * t)
-        T = T0.copy()
-        T[0, 3] += amplitude_m * s
-        T[:3, :3] = geo.rotvec_to_matrix(np.array([0.0, pitch_rad * s, 0.0])) @ T0[:3, :3]
-        return T
-
-    log = run(scene, controller, target, duration_s)
+    _, _, log = _run(lambda t: np.array([amplitude_m * np.sin(w * t), 0.0, 0.0]), duration_s, options,
+                     target_rotvec=lambda t: np.array([0.0, pitch_rad * np.sin(w * t), 0.0]))  # fmt: skip
     return log.position_errors()[CONTROL_HZ:].mean(), np.degrees(log.orientation_errors())[CONTROL_HZ:].mean()
 
 
