@@ -32,6 +32,7 @@ class Go2Arx5(Embodiment):
     name = "go2_arx5"
     capabilities = frozenset({Capability.MOBILE_BASE, Capability.LEGGED, Capability.GRIPPER, Capability.WRIST_CAMERA})
     joint_names = desc.joint_names()
+    arm_joints = slice(3 * len(desc.LEGS), None)  #: the arm's joints in the controller order (after the legs)
     foot_frames = desc.foot_frames()  #: pinocchio frames / MuJoCo sites of the foot centres
     foot_radius = desc.FOOT_RADIUS  #: m
     base_body = "base"

@@ -55,6 +55,13 @@ class PlacoWbcOptions(BaseModel):
     )
     gravity_feedforward: bool = Field(True, description="send static contact-consistent gravity torques")
     velocity_feedforward: bool = Field(True, description="send the IK joint velocity as the PD velocity target")
+    arm_integral_gain_1_s: float = Field(
+        0.0,
+        ge=0.0,
+        description="integral action on the arm: each second the command moves by this share of the IK-minus-measured "
+        "joint error (a steady load, such as a push, no longer bends the soft wrist) [1/s]; 0: off",
+    )
+    arm_integral_limit_rad: float = Field(0.3, ge=0.0, description="largest integral offset per arm joint [rad]")
     max_target_jump_m: float = Field(0.5, gt=0.0, description="hold when a target moves more than this in one step [m]")
     min_base_height_m: float = Field(0.15, gt=0.0, description="fallen below this base height [m]")
     max_base_tilt_rad: float = Field(0.8, gt=0.0, description="fallen beyond this base tilt from vertical [rad]")

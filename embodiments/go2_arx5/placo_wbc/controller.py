@@ -99,6 +99,7 @@ class PlacoWbc(Controller):
         self._last_target_p: np.ndarray | None = None
         self._held_T_W_tcp: np.ndarray | None = None
         self._gripper = 0.0
+        self._arm_integral = np.zeros(len(self.embodiment.joint_names[self.embodiment.arm_joints]))
         self.leg_odometry.reset()
         self.last_hold_reason = ""
 
@@ -162,9 +163,10 @@ class PlacoWbc(Controller):
             T_W_target = self._held_T_W_tcp
         else:
             self._held_T_W_tcp = None
-        return self._track(state.t, T_W_target, goal_from_target=not reason, reason=reason)
+        return self._track(state, T_W_target, goal_from_target=not reason, reason=reason)
 
-    def _track(self, t: float, T_W_target: np.ndarray, goal_from_target: bool, reason: str) -> JointCommand:
+    def _track(self, state: RobotState, T_W_target: np.ndarray, goal_from_target: bool, reason: str) -> JointCommand:
+        t = state.t
         goal = self._base_goal(T_W_target) if goal_from_target and self.options.stepping else None
         feet_measured = None
         if self._T_W_base_measured is not None:
@@ -190,7 +192,7 @@ class PlacoWbc(Controller):
             self.ik.set_configuration(q_prev)
             self._held_T_W_tcp = self.ik.frame("tcp")
             return self._repeat_last(t, str(exc))
-        return self._command(t, q, q_prev, hold=bool(reason), reason=reason)
+        return self._command(t, q, q_prev, hold=bool(reason), reason=reason, q_measured=state.q)
 
     def _base_goal(self, T_W_target: np.ndarray) -> tuple[float, float, float]:
         """Feet-frame pose (x, y, yaw) in ``W`` that puts the target at the comfortable reach."""
@@ -206,10 +208,14 @@ class PlacoWbc(Controller):
 
     # --- commands -----------------------------------------------------------------------
 
-    def _command(self, t: float, q: np.ndarray, q_prev: np.ndarray, hold: bool, reason: str) -> JointCommand:
+    def _command(
+        self, t: float, q: np.ndarray, q_prev: np.ndarray, hold: bool, reason: str, q_measured: np.ndarray
+    ) -> JointCommand:
         o = self.options
         n = self.embodiment.num_joints
         joints = np.clip(q[pm.NQ_BASE :], self.lower, self.upper)
+        if o.arm_integral_gain_1_s > 0.0:
+            joints = self._with_arm_integral(joints, np.asarray(q_measured, dtype=np.float64), frozen=hold)
         velocity = (q[pm.NQ_BASE :] - q_prev[pm.NQ_BASE :]) / self.dt if o.velocity_feedforward else np.zeros(n)
         torque = np.zeros(n)
         if o.gravity_feedforward:
@@ -219,6 +225,20 @@ class PlacoWbc(Controller):
         lo, hi = self.embodiment.gripper_range
         self._last = JointCommand(t, joints, velocity, torque, float(np.clip(self._gripper, lo, hi)), hold=hold)
         return self._last
+
+    def _with_arm_integral(self, joints: np.ndarray, q_measured: np.ndarray, frozen: bool) -> np.ndarray:
+        """``joints`` ``(n,)`` [rad] with the arm's integral offset added: the offset grows by
+        ``arm_integral_gain_1_s * dt`` times the IK-minus-measured arm error each step (not
+        while ``frozen``), clipped to ``arm_integral_limit_rad``; the result stays in the joint limits."""
+        o = self.options
+        arm = self.embodiment.arm_joints
+        if not frozen:
+            error = joints[arm] - q_measured[arm]
+            self._arm_integral = np.clip(self._arm_integral + o.arm_integral_gain_1_s * self.dt * error,
+                                         -o.arm_integral_limit_rad, o.arm_integral_limit_rad)  # fmt: skip
+        out = joints.copy()
+        out[arm] = np.clip(joints[arm] + self._arm_integral, self.lower[arm], self.upper[arm])
+        return out
 
     def _repeat_last(self, t: float, reason: str) -> JointCommand:
         self.last_hold_reason = reason

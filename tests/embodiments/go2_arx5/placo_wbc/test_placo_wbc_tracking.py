@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -98,6 +99,55 @@ def test_a_low_orientation_weight_lets_the_position_go_first_in_a_fast_swing():
     pos_high, orn_high = _swing(PlacoWbcOptions(tcp_orientation_weight=0.3))
     assert pos_low < 0.8 * pos_high, (pos_low, pos_high)
     assert orn_low > orn_high, (orn_low, orn_high)
+
+
+def _held_against_a_push(options, force_n=(-20.0, 0.0, 0.0), duration_s=4.0):
+    """Mean TCP position error [m] over the last second, the target 10 cm ahead and a steady
+    force ``force_n`` [N] (world) on the gripper, as a kettlebell pushes back on the hand. The
+    feet get non-creeping friction (elliptic cones, ``impratio`` 100): with MuJoCo's defaults
+    they creep backwards under a steady load and the robot is pushed away whatever the arm does."""
+    scene = floor_scene()
+    scene.model.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    scene.model.opt.impratio = 100.0
+    controller = PlacoWbc(options, embodiment=scene.embodiment)
+    T0 = scene.actuator.T_world_tcp()
+    T0[0, 3] += 0.10
+    scene.data.xfrc_applied[scene.model.body("gripper").id, :3] = force_n
+    log = run(scene, controller, lambda t: T0, duration_s)
+    assert not any(c.hold for c in log.commands), controller.last_hold_reason
+    _assert_within_limits(scene, log)
+    return float(log.position_errors()[-CONTROL_HZ:].mean())
+
+
+def test_arm_integral_action_holds_the_hand_against_a_steady_push():
+    """The PD arm gives under a 20 N push (its wrist: kp 20 N m/rad); integral action on the
+    arm joints brings the hand most of the way back (measured 16.8 cm without it, 7.9 cm with
+    5 / s; the rest is the legs and body giving)."""
+    without = _held_against_a_push(PlacoWbcOptions())
+    with_integral = _held_against_a_push(PlacoWbcOptions(arm_integral_gain_1_s=5.0))
+    assert without > 0.10, without
+    assert with_integral < 0.6 * without, (with_integral, without)
+
+
+def test_the_arm_integral_is_capped_frozen_in_a_hold_and_leaves_the_legs_alone():
+    scene = floor_scene()
+    controller = PlacoWbc(PlacoWbcOptions(arm_integral_gain_1_s=5.0, arm_integral_limit_rad=0.1),
+                          embodiment=scene.embodiment)  # fmt: skip
+    controller.reset(scene.actuator.read_state(0.0))
+    q_ik = scene.embodiment.default_joint_positions()
+    q_measured = q_ik - 0.5  # every joint 0.5 rad short of the IK
+    out = controller._with_arm_integral(q_ik, q_measured, frozen=False)
+    arm = scene.embodiment.arm_joints
+    np.testing.assert_allclose(out[:12], q_ik[:12])
+    np.testing.assert_allclose(controller._arm_integral, 5.0 * controller.dt * 0.5)  # gain x dt x error [rad]
+    np.testing.assert_allclose(out[arm], np.clip(q_ik[arm] + 0.05, *(b[arm] for b in scene.embodiment.joint_limits())))
+    for _ in range(20):
+        out = controller._with_arm_integral(q_ik, q_measured, frozen=False)
+    np.testing.assert_allclose(controller._arm_integral, 0.1)
+    held = controller._with_arm_integral(q_ik, q_measured + 1.0, frozen=True)
+    np.testing.assert_allclose(controller._arm_integral, 0.1)
+    lo, hi = scene.embodiment.joint_limits()
+    assert np.all(held[arm] >= lo[arm]) and np.all(held[arm] <= hi[arm])
 
 
 def test_feedforward_and_velocity_targets_are_sent():
