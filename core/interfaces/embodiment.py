@@ -101,6 +101,12 @@ class Embodiment(ABC):
         """Safety-layer thresholds this embodiment needs (see :class:`core.runtime.safety.SafetyConfig`)."""
         return {}
 
+    def fall_reason(self, T_world_base: np.ndarray) -> str:
+        """Why the robot counts as fallen with its base at ``T_world_base`` ``(4, 4)`` (world, floor
+        at z = 0), or ``""``. The episode ends there, as a failure. Default: never (a fixed or
+        hand-held body does not fall); legged bodies override it."""
+        return ""
+
     def nominal_base_height(self) -> float:
         """Height [m] of the base origin above the floor (or mount) when standing."""
         return 0.0

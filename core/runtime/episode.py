@@ -223,7 +223,7 @@ class Episode:
                     termination = "simulation_diverged"
                     self.record(self.clock.now, "termination", termination, log)
                     break
-                failure = p.task.failure(self.model, self.data)
+                failure = p.task.failure(self.model, self.data) or p.embodiment.fall_reason(self.actuator.T_world_base())
                 if failure:
                     termination = failure
                     self.record(self.clock.now, "termination", failure, log)

@@ -71,7 +71,7 @@ def check_default_pose_within_limits(subject) -> None:
 
 @check("embodiments")
 def check_holds_default_pose(subject) -> None:
-    """Reset to the default pose and hold it for 1 s: finite state of the right shapes."""
+    """Reset to the default pose and hold it for 1 s: finite state of the right shapes, not fallen."""
     emb = subject.instance
     model, data = floor_scene(emb)
     act = emb.make_actuator(model, data)
@@ -88,6 +88,8 @@ def check_holds_default_pose(subject) -> None:
         assert arr.shape == (n,), f"state.{name} has shape {arr.shape}, expected ({n},)"
         assert np.all(np.isfinite(arr)), f"state.{name} is not finite after holding"
     assert geo.is_rigid(state.T_base_tcp), "T_base_tcp must be a rigid transform"
+    reason = emb.fall_reason(act.T_world_base())
+    assert reason == "", f"fall_reason says the robot fell while it holds its default pose: {reason!r}"
 
 
 @check("embodiments", when=Capability.GRIPPER)

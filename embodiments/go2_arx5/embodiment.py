@@ -25,6 +25,9 @@ from embodiments.go2_arx5.actuator import Go2Arx5Actuator
 from embodiments.go2_arx5.config import Go2Arx5Options
 from embodiments.umi_gripper.geometry import T_CAMERA_TCP
 
+FALL_HEIGHT_M = 0.15  #: base origin below this height: fallen [m]
+FALL_TILT_RAD = 1.0  #: base z axis tilted beyond this from vertical: fallen [rad]
+
 
 class Go2Arx5(Embodiment):
     """Go2 + ARX5 + UMI gripper. ``factory(options, context)`` signature; both may be omitted."""
@@ -75,6 +78,15 @@ class Go2Arx5(Embodiment):
             self, model, data, kp=self.kp, kd=self.kd, torque_clip=self.torque_clip,
             motor_delay_s=self.options.motor_delay_s,
         )  # fmt: skip
+
+    def fall_reason(self, T_world_base: np.ndarray) -> str:
+        height = float(T_world_base[2, 3])
+        tilt = float(np.arccos(np.clip(T_world_base[2, 2], -1.0, 1.0)))
+        if height < FALL_HEIGHT_M:
+            return f"fell: base {height:.2f} m above the floor (below {FALL_HEIGHT_M} m)"
+        if tilt > FALL_TILT_RAD:
+            return f"fell: base tilted {np.degrees(tilt):.0f} deg (beyond {np.degrees(FALL_TILT_RAD):.0f} deg)"
+        return ""
 
     def nominal_base_height(self) -> float:
         """Base origin height [m] standing on a flat floor in the default pose (about 0.32 m)."""

@@ -58,12 +58,11 @@ PAPER_TABLE_1 = {
     "no UMI trajectories": (2.48, 15.67, 97.4, 3.69),
     "DeepWBC": (22.2, 66.22, 0.0, 5.92),
 }
-FALL_HEIGHT_M = 0.15  # base below this: fallen
-FALL_TILT_RAD = 1.0  # base tilted beyond this: fallen
 
 
 class FloorTrackTask(Task):
-    """A floor; the robot stands at the origin; failure = forbidden contact or a fall."""
+    """A floor; the robot stands at the origin; failure = forbidden contact (a fall ends the
+    episode too: :meth:`~embodiments.go2_arx5.embodiment.Go2Arx5.fall_reason`)."""
 
     name = "eval_floor"
 
@@ -80,7 +79,6 @@ class FloorTrackTask(Task):
 
     def reset(self, model, data, rng) -> None:
         self._bodies = np.array([model.body(b).id for b in self.termination.bodies])
-        self._base = model.body("base").id
         self._force = np.zeros(6)
 
     def success(self, model, data) -> bool:
@@ -95,9 +93,6 @@ class FloorTrackTask(Task):
                 mujoco.mj_contactForce(model, data, i, self._force)
                 if abs(self._force[0]) > self.termination.contact_force_n:
                     return f"forbidden contact on {model.body(hit[0]).name}"
-        z = data.xmat[self._base].reshape(3, 3)[:, 2]
-        if data.xpos[self._base][2] < FALL_HEIGHT_M or np.arccos(np.clip(z[2], -1, 1)) > FALL_TILT_RAD:
-            return "fall"
         return ""
 
 

@@ -154,3 +154,32 @@ def test_registers_as_go2_arx5():
     assert robot.capabilities == entry["capabilities"]
     assert {Capability.LEGGED, Capability.MOBILE_BASE, Capability.GRIPPER, Capability.WRIST_CAMERA} <= robot.capabilities
     assert robot.default_controller == "placo_wbc"
+
+
+@pytest.mark.parametrize(
+    ("height_m", "tilt_rad", "fallen"),
+    [(0.30, 0.0, ""), (0.30, 0.9, ""), (0.14, 0.0, "fell: base 0.14 m"), (0.30, 1.1, "fell: base tilted 63 deg")],
+)
+def test_fall_reason_from_the_base_height_and_tilt(height_m, tilt_rad, fallen):
+    T = geo.make_transform(geo.rotvec_to_matrix(np.array([tilt_rad, 0.0, 0.0])), np.array([0.5, -0.2, height_m]))
+    reason = Go2Arx5().fall_reason(T)
+    assert reason.startswith(fallen) and bool(reason) == bool(fallen), reason
+
+
+def test_an_episode_ends_when_the_robot_falls(tmp_path):
+    """The runtime asks the embodiment: a Go2 shoved over sideways ends its episode."""
+    from core.config import load_config, resolve
+    from core.registry import default_registry
+    from core.runtime.run import run_episodes
+
+    cfg = load_config("configs/cup_go2_arx5.toml")
+    cfg = cfg.model_copy(update={"run": cfg.run.model_copy(update={"log_mcap": False, "episode_length_s": 4.0})})
+    resolved = resolve(cfg, default_registry(), "cup")
+
+    def shove(episode):  # 400 N sideways on the base for 0.3 s, from t = 0.5 s
+        base = episode.model.body("base").id
+        episode.data.xfrc_applied[base, 1] = 400.0 if 0.5 <= episode.data.time < 0.8 else 0.0
+
+    result = run_episodes(resolved, 1, None, tmp_path, on_start=lambda k, ep: ep.step_hooks.append(shove)).results[0]
+    assert not result.survived and result.termination.startswith("fell: base"), result.termination
+    assert result.duration_s < 4.0

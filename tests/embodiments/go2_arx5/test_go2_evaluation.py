@@ -29,19 +29,26 @@ def test_static_hold_tracks_and_survives(tmp_path):
     assert r["power_kw"] > 0.1 and 0.0 < r["mech_power_kw"] < r["power_kw"]
 
 
-def test_forbidden_contact_ends_the_episode():
+def test_a_forbidden_contact_or_a_fall_ends_the_episode():
+    """As the episode checks it: the task's forbidden contacts, then the embodiment's fall."""
     from core.sim.scene import compile_scene
     from embodiments.go2_arx5.embodiment import Go2Arx5
     from embodiments.go2_arx5.rl_wbc.training.config import TerminationConfig
 
-    task = ev.FloorTrackTask(1.0, TerminationConfig())
-    model, data = compile_scene(task, Go2Arx5())
+    task, robot = ev.FloorTrackTask(1.0, TerminationConfig()), Go2Arx5()
+    model, data = compile_scene(task, robot)
     task.reset(model, data, np.random.default_rng(0))
-    mujoco.mj_forward(model, data)
-    assert task.failure(model, data) == ""
+    base = model.body("base").id
+
+    def reason() -> str:
+        mujoco.mj_forward(model, data)
+        T_world_base = np.eye(4)
+        T_world_base[:3, :3], T_world_base[:3, 3] = data.xmat[base].reshape(3, 3), data.xpos[base]
+        return task.failure(model, data) or robot.fall_reason(T_world_base)
+
+    assert reason() == ""
     data.qpos[2] = 0.05  # drop the base onto the floor
-    mujoco.mj_forward(model, data)
-    assert task.failure(model, data) in ("fall",) or task.failure(model, data).startswith("forbidden contact")
+    assert reason().startswith(("forbidden contact", "fell: base 0.05 m above the floor"))
 
 
 def test_record_then_load(tmp_path):
