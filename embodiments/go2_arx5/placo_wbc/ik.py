@@ -24,7 +24,9 @@ base position, base quaternion **xyzw**, 18 joints in the controller order); eac
   ``self_collision_margin_m`` from the trunk and the front legs (:data:`SELF_COLLISION_PAIRS`,
   the description's primitives; rows enter the QP below ``self_collision_trigger_m``).
 
-An infeasible QP raises :class:`core.errors.SafetyError`; the controller turns it into a hold.
+An infeasible QP is solved again with the CoM and self-collision constraints soft (a
+configuration pushed outside them moves back instead of freezing); if that fails too it raises
+:class:`core.errors.SafetyError`, and the controller turns it into a hold.
 """
 
 from __future__ import annotations
@@ -45,6 +47,8 @@ from embodiments.go2_arx5.embodiment import Go2Arx5
 from embodiments.go2_arx5.placo_wbc.config import PlacoWbcOptions
 
 GRAVITY = 9.81  # m/s^2
+#: task weight of the CoM and self-collision constraints in a relaxed re-solve (see :meth:`WholeBodyIK.solve`)
+RELAXED_WEIGHT = 1.0e3
 #: links the hand may not touch: (moving, obstacles) link names of the description
 SELF_COLLISION_PAIRS = (
     ("tcp", "link6"),
@@ -151,6 +155,7 @@ class WholeBodyIK:
             self.self_collision.self_collisions_margin = options.self_collision_margin_m
             self.self_collision.self_collisions_trigger = options.self_collision_trigger_m
             self.self_collision.configure("self_collisions", "hard", 1.0)
+        self.relaxed_solves = 0  #: infeasible steps solved with the CoM / self-collision constraints soft
         self.com_centre = solver.add_com_task(np.zeros(3))
         self.com_centre.mask.set_axises("xy")
         self.com_centre.configure("com_centre", "soft", max(options.com_centering_weight, 1e-12))
@@ -210,14 +215,37 @@ class WholeBodyIK:
         self.base_height.target_world = T[:3, 3].copy()
         self.base_orientation.R_world_frame = T[:3, :3].copy()
 
+    def _relax(self, soft: bool) -> None:
+        """The CoM polygon and self-collision constraints as soft tasks (weight
+        :data:`RELAXED_WEIGHT`) or, with ``soft`` False, hard again."""
+        priority, weight = ("soft", RELAXED_WEIGHT) if soft else ("hard", 1.0)
+        self.com.configure("com_polygon", priority, weight)
+        if self.options.self_collision:
+            self.self_collision.configure("self_collisions", priority, weight)
+
     # --- solve --------------------------------------------------------------------------
 
     def solve(self) -> np.ndarray:
-        """One QP step from the current configuration; returns the new ``q`` ``(25,)``."""
+        """One QP step from the current configuration; returns the new ``q`` ``(25,)``.
+
+        When the QP is infeasible (the configuration already violates the CoM or self-collision
+        constraint, as after a shove), it is solved once more with those two as heavily weighted
+        soft tasks (:attr:`relaxed_solves` counts these), so the step moves back inside them
+        instead of freezing the robot where it is; only if that fails too is it an error."""
+        q0 = self.q
         try:
             self.solver.solve(True)
-        except RuntimeError as exc:  # placo raises QPError (a RuntimeError) when infeasible
-            raise SafetyError(f"whole-body IK infeasible: {exc}") from exc
+        except RuntimeError:  # placo raises QPError (a RuntimeError) when infeasible
+            self.set_configuration(q0)
+            self._relax(True)
+            try:
+                self.solver.solve(True)
+            except RuntimeError as exc:
+                self.set_configuration(q0)
+                raise SafetyError(f"whole-body IK infeasible: {exc}") from exc
+            finally:
+                self._relax(False)
+            self.relaxed_solves += 1
         self.robot.update_kinematics()
         q = self.q
         if not np.all(np.isfinite(q)):

@@ -216,6 +216,29 @@ def test_ik_com_constraint_is_hard():
     assert ik.com_world()[0] <= 0.05 - 0.03 + 1e-6  # front edge minus the margin
 
 
+def test_ik_outside_its_com_polygon_steps_back_inside_instead_of_failing():
+    """A shove leaves the CoM outside the support polygon: the hard QP is infeasible, the
+    relaxed re-solve moves the CoM towards the polygon, and the feet stay put."""
+    ik = WholeBodyIK(E, PlacoWbcOptions(com_dcm=False, com_centering_weight=0.0))
+    ik.set_configuration(pm.configuration(E.standing_base_transform(), E.default_joint_positions()))
+    feet = np.array([ik.frame(f)[:3, 3] for f in E.foot_frames])
+    ik.set_feet(feet)
+    c0 = ik.com_world()[:2]
+    square = c0 + np.array([[-0.05, -0.05], [0.05, -0.05], [0.05, 0.05], [-0.05, 0.05]]) + [0.12, 0.0]
+    ik.set_support(square, c0)  # the CoM 12 cm behind the middle: 4 cm outside the back edge
+    ik.set_base_reference(ik.frame("base"))
+    ik.set_tcp_target(ik.frame("tcp"))
+    with pytest.raises(RuntimeError):  # the hard problem alone has no solution
+        ik.solver.solve(True)
+    ik.set_configuration(pm.configuration(E.standing_base_transform(), E.default_joint_positions()))
+    for _ in range(20):
+        ik.solve()
+    assert ik.relaxed_solves >= 1
+    assert ik.com_world()[0] > c0[0] + 0.01  # moved towards the polygon
+    for f, p in zip(E.foot_frames, feet):
+        np.testing.assert_allclose(ik.frame(f)[:3, 3], p, atol=1e-4)
+
+
 def _hand_clearance(q: np.ndarray) -> float:
     """Closest distance [m] of the gripper and link6 to the trunk and front legs at ``q``."""
     moving, obstacles = SELF_COLLISION_PAIRS
