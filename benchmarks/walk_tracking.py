@@ -1,7 +1,7 @@
 """Walking with the hand on a moving target: ``placo_wbc``'s trot against its crawl (Go2 + ARX5).
 
-On the floor scene the hand first reaches down to the kettlebell push's pose (finger tips 6 cm
-above the floor, 0.45 m ahead of the base, pointing 60 deg down), then the target moves
+On the floor scene the hand first reaches down to the kettlebell push's pose (finger tips 2.5 cm
+above the floor, 0.45 m ahead of the base, pointing straight down), then the target moves
 ``--distance`` metres straight ahead at each ``--speeds`` value and stops. Both gaits run the
 same targets; the crawl (``gait = "crawl"``, the baseline) is measured in the same run.
 
@@ -26,10 +26,11 @@ from embodiments.go2_arx5.placo_wbc.config import PlacoWbcOptions
 from embodiments.go2_arx5.placo_wbc.controller import PlacoWbc
 from embodiments.go2_arx5.placo_wbc.floor_run import run
 from policies.scripted.poses import tcp_forward
+from policies.scripted.push import PUSH_HEIGHT_M, PUSH_PITCH_RAD
 
 REACH_S = 3.0  # the hand moves down to the push pose [s]
 SETTLE_S = 1.0  # then holds it before the target starts moving [s]
-PUSH_POSE = dict(x_m=0.45, z_m=0.06, pitch_rad=np.radians(60.0))
+PUSH_POSE = dict(x_m=0.45, z_m=PUSH_HEIGHT_M, pitch_rad=PUSH_PITCH_RAD)  # the scripted push's hand pose
 
 
 def walk(options: PlacoWbcOptions, speed: float, distance: float) -> dict:

@@ -21,6 +21,7 @@ from policies.scripted.config import ScriptedOptions
 from policies.scripted.plan import Plan
 
 #: a new plan starts from the observed TCP when the command is farther than this [m]
+#: (a behaviour may set its own :attr:`Behaviour.resync_distance_m`)
 RESYNC_DISTANCE_M = 0.05
 
 
@@ -33,6 +34,8 @@ class Behaviour(ABC):
     step_dt_s: float
     #: privileged keys the behaviour reads (the task's ``privileged_state``)
     required_keys: tuple[str, ...] = ()
+    #: the command is dropped for the observed TCP when they are farther apart than this [m]
+    resync_distance_m: float = RESYNC_DISTANCE_M
 
     def __init__(self, options: ScriptedOptions) -> None:
         self.options = options
@@ -75,7 +78,7 @@ class Behaviour(ABC):
         if self.plan is None:
             return obs.T_task_tcp, obs.gripper_width
         T, w = self.plan.pose_at(obs.t)
-        if np.linalg.norm(T[:3, 3] - obs.T_task_tcp[:3, 3]) > RESYNC_DISTANCE_M:
+        if np.linalg.norm(T[:3, 3] - obs.T_task_tcp[:3, 3]) > self.resync_distance_m:
             return obs.T_task_tcp, w
         return T, w
 

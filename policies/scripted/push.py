@@ -1,17 +1,21 @@
-"""Scripted expert for ``kettlebell_push``: push the kettlebell to the goal with the closed fingers.
+"""Scripted expert for ``kettlebell_push``: push the kettlebell to the goal, cradled between the fingers.
 
-Reads ``kettlebell_pose``, ``goal_position``, ``kettlebell_radius``, ``kettlebell_height``
-(task frame, see :mod:`tasks.kettlebell_push.task`). The TCP points along the push
-direction ``u`` (from the kettlebell to the goal) and down by :data:`PUSH_PITCH_RAD`, fingers
-closed, at :data:`PUSH_HEIGHT_M`;
-the finger tips touch the bell.
+Reads ``kettlebell_pose``, ``goal_position``, ``kettlebell_radius``, ``kettlebell_height``,
+``goal_radius`` (task frame, see :mod:`tasks.kettlebell_push.task`). The gripper points
+straight down (:data:`PUSH_PITCH_RAD`), finger tips at :data:`PUSH_HEIGHT_M`, open to
+:data:`CRADLE_WIDTH_M` across the push direction ``u`` (from the kettlebell to the goal): the
+vertical fingers touch the round bell at its equator, so the push is horizontal wherever the
+hand is in height, and the bell sits between the two fingers, which keeps it from sliding off
+sideways. (A closed hand pointing forward and down touches the bell below its middle: pushed
+back, a soft arm then slides under it.)
 
 Phases:
 
 * ``approach``: close the gripper, go up over the kettlebell's height, to above the point
   :data:`STANDOFF_M` behind it on the goal line, down to push height.
 * ``push``: re-planned every call, a straight constant-speed line from the *commanded*
-  pusher position (so the command leads the lagging TCP and keeps pushing). The bell is round
+  pusher position (so the command leads the lagging TCP and keeps pushing: on a compliant arm
+  the lead is what presses the hand against the bell, up to :data:`MAX_LEAD_M`). The bell is round
   and slippery, so it moves along the contact normal, from the finger tip through its centre.
   With ``beta`` the tip's angle around the bell from the point straight behind it (on the
   goal line), the tip moves towards the centre at ``PUSH_SPEED (1 - |beta| / LOST_RAD)`` and
@@ -19,7 +23,7 @@ Phases:
   while the goal line is re-aimed each call. The line stops where the kettlebell would reach
   the goal. A command more than :data:`MAX_LEAD_M` ahead of the observed tip is pulled back
   (no wind-up when blocked). If ``|beta| > LOST_RAD`` or the tip is far from the bell:
-  ``approach`` again.
+  ``approach`` again, unless the bell is already well inside the goal (half its radius).
 * ``retreat``: the kettlebell within :data:`ARRIVED_M` of the goal: back off and up, ``done``.
 """
 
@@ -32,20 +36,21 @@ from policies.scripted.behaviour import Behaviour
 from policies.scripted.plan import Plan
 from policies.scripted.poses import tcp_forward
 
-CLOSED_M = 0.0
-PUSH_HEIGHT_M = 0.06  # TCP (finger tip) height above the floor
-#: the gripper points forward and this much down [rad]: the finger tips push low while the
-#: wrist stays high (an arm on a legged robot cannot hold a level gripper 6 cm above the floor)
-PUSH_PITCH_RAD = np.radians(60.0)
+#: finger opening while pushing [m]: the fingers straddle the bell's back (13 cm across)
+CRADLE_WIDTH_M = 0.08
+PUSH_HEIGHT_M = 0.025  # TCP (finger tip) height above the floor; the 8 cm fingers span the bell's equator
+#: the gripper points this much down from level [rad]: straight down
+PUSH_PITCH_RAD = np.radians(90.0)
 CLEAR_HEIGHT_M = 0.06  # above the kettlebell's top while moving over it
 STANDOFF_M = 0.1  # finger tips this far behind the bell surface before a push
 PUSH_SPEED_M_S = 0.2
 AROUND_GAIN_1_S = 3.0
 MAX_AROUND_SPEED_M_S = 0.1
-MAX_LEAD_M = 0.04
-LOST_RAD = 0.5
+MAX_LEAD_M = 0.2
+LOST_RAD = 0.8
 ARRIVED_M = 0.05
 RETREAT_M = 0.15
+RELAX_S = 1.0  # the command goes back to the hand this slowly after a push [s]
 
 
 def around_angle(r: np.ndarray, u: np.ndarray) -> float:
@@ -60,7 +65,8 @@ class PushBehaviour(Behaviour):
     rate_hz = 10.0
     horizon_steps = 32
     step_dt_s = 0.05
-    required_keys = ("kettlebell_pose", "goal_position", "kettlebell_radius", "kettlebell_height")
+    required_keys = ("kettlebell_pose", "goal_position", "kettlebell_radius", "kettlebell_height", "goal_radius")
+    resync_distance_m = 0.3  # the push's command leads the hand by up to MAX_LEAD_M
 
     def update(self, obs: Observation) -> Plan:
         s = self.state(obs)
@@ -82,11 +88,13 @@ class PushBehaviour(Behaviour):
                 return self._retreat(obs, u)
             beta = around_angle(tip - c, u)
             if abs(beta) > LOST_RAD or np.linalg.norm(tip - c) > radius + 2 * STANDOFF_M:
+                if remaining < 0.5 * float(s["goal_radius"]):
+                    return self._retreat(obs, u)
                 return self._approach(obs, s, u)
             return self._push(obs, c, u, beta, remaining)
         if self.phase == "retreat" and t >= self.plan.end:
             self.set_phase(t, "done")
-        if self.phase == "done":
+        if self.phase == "done":  # hold where the retreat ended (its plan starts from the hand)
             self.plan = self.new_plan(obs).hold(1.0)
         return self.plan
 
@@ -97,12 +105,12 @@ class PushBehaviour(Behaviour):
         yaw = float(np.arctan2(u[1], u[0]))
         clear = c[2] + float(s["kettlebell_height"]) + CLEAR_HEIGHT_M
         start = c[:2] - (radius + STANDOFF_M) * u
-        plan = self.new_plan(obs)
+        plan = self._plan_from_hand(obs)
         here = plan.last.T[:3, 3]
         if here[2] < clear - 0.005:
-            self.move(plan, tcp_forward(yaw, [here[0], here[1], clear], PUSH_PITCH_RAD), CLOSED_M)
-        self.move(plan, tcp_forward(yaw, [start[0], start[1], clear], PUSH_PITCH_RAD), CLOSED_M)
-        self.move(plan, tcp_forward(yaw, [start[0], start[1], PUSH_HEIGHT_M], PUSH_PITCH_RAD), CLOSED_M).hold(0.2)
+            self.move(plan, tcp_forward(yaw, [here[0], here[1], clear], PUSH_PITCH_RAD), CRADLE_WIDTH_M)
+        self.move(plan, tcp_forward(yaw, [start[0], start[1], clear], PUSH_PITCH_RAD), CRADLE_WIDTH_M)
+        self.move(plan, tcp_forward(yaw, [start[0], start[1], PUSH_HEIGHT_M], PUSH_PITCH_RAD), CRADLE_WIDTH_M).hold(0.2)
         self.plan = plan
         return plan
 
@@ -121,10 +129,11 @@ class PushBehaviour(Behaviour):
         around = float(np.clip(-AROUND_GAIN_1_S * beta * distance, -MAX_AROUND_SPEED_M_S, MAX_AROUND_SPEED_M_S))
         forward = PUSH_SPEED_M_S * max(0.2, 1.0 - abs(beta) / LOST_RAD)  # slow down to get round behind it
         v = np.array([*(forward * to_centre + around * ccw), 0.0])
-        # the tip moves with the kettlebell: it has `remaining` to go, the command `lead` less
-        travel = max(remaining - max(0.0, lead), 0.0)
+        # the kettlebell has `remaining` to go; the command goes as far beyond where it is now
+        # (on a compliant arm the lead is the hand's give, not distance the bell will move)
+        travel = remaining
         yaw = float(np.arctan2(to_centre[1], to_centre[0]))
-        plan = Plan(obs.t, tcp_forward(yaw, p0, PUSH_PITCH_RAD), CLOSED_M, v0=v)
+        plan = Plan(obs.t, tcp_forward(yaw, p0, PUSH_PITCH_RAD), CRADLE_WIDTH_M, v0=v)
         horizon = self.horizon_steps * self.step_dt_s
         speed = float(np.linalg.norm(v))
         if travel < speed * horizon:
@@ -135,9 +144,20 @@ class PushBehaviour(Behaviour):
         self.plan = plan
         return plan
 
+    def _plan_from_hand(self, obs: Observation) -> Plan:
+        """A plan that first lets the push off: after a push the command may lead the hand by up
+        to :data:`MAX_LEAD_M`, into the bell; the command goes back to the observed TCP over
+        :data:`RELAX_S` (a plan from the lead would drag the hand through the bell, a jump back
+        would fling a compliant arm that was pressing hard)."""
+        plan = self.new_plan(obs)
+        hand = obs.T_task_tcp[:3, 3]
+        if np.linalg.norm(hand - plan.last.T[:3, 3]) > ARRIVED_M / 5:
+            plan.move_in(hand, RELAX_S)
+        return plan
+
     def _retreat(self, obs: Observation, u: np.ndarray) -> Plan:
         self.set_phase(obs.t, "retreat")
-        plan = self.new_plan(obs)
+        plan = self._plan_from_hand(obs)
         T = plan.last.T.copy()
         T[:2, 3] -= RETREAT_M * u
         T[2, 3] += 0.1

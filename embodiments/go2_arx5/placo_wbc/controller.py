@@ -192,7 +192,7 @@ class PlacoWbc(Controller):
             self.ik.set_configuration(q_prev)
             self._held_T_W_tcp = self.ik.frame("tcp")
             return self._repeat_last(t, str(exc))
-        return self._command(t, q, q_prev, hold=bool(reason), reason=reason, q_measured=state.q)
+        return self._command(t, q, q_prev, hold=bool(reason), reason=reason, measured=state)
 
     def _base_goal(self, T_W_target: np.ndarray) -> tuple[float, float, float]:
         """Feet-frame pose (x, y, yaw) in ``W`` that puts the target at the comfortable reach."""
@@ -209,13 +209,13 @@ class PlacoWbc(Controller):
     # --- commands -----------------------------------------------------------------------
 
     def _command(
-        self, t: float, q: np.ndarray, q_prev: np.ndarray, hold: bool, reason: str, q_measured: np.ndarray
+        self, t: float, q: np.ndarray, q_prev: np.ndarray, hold: bool, reason: str, measured: RobotState
     ) -> JointCommand:
         o = self.options
         n = self.embodiment.num_joints
         joints = np.clip(q[pm.NQ_BASE :], self.lower, self.upper)
         if o.arm_integral_gain_1_s > 0.0:
-            joints = self._with_arm_integral(joints, np.asarray(q_measured, dtype=np.float64), frozen=hold)
+            joints = self._with_arm_integral(joints, measured.q, frozen=hold)
         velocity = (q[pm.NQ_BASE :] - q_prev[pm.NQ_BASE :]) / self.dt if o.velocity_feedforward else np.zeros(n)
         torque = np.zeros(n)
         if o.gravity_feedforward:
@@ -233,7 +233,7 @@ class PlacoWbc(Controller):
         o = self.options
         arm = self.embodiment.arm_joints
         if not frozen:
-            error = joints[arm] - q_measured[arm]
+            error = np.asarray(joints[arm] - q_measured[arm], dtype=np.float64)
             self._arm_integral = np.clip(self._arm_integral + o.arm_integral_gain_1_s * self.dt * error,
                                          -o.arm_integral_limit_rad, o.arm_integral_limit_rad)  # fmt: skip
         out = joints.copy()

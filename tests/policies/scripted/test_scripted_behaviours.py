@@ -14,9 +14,10 @@ from core.umi import R_TCP_DOWN, R_TCP_FORWARD
 from core.values import Observation
 from policies.scripted.config import ScriptedOptions
 from policies.scripted.cup import MAX_GRASP_SKEW_RAD, choose_grasp_yaw, plan_grasp
+from policies.scripted.plan import Plan
 from policies.scripted.policy import BEHAVIOURS, ScriptedPolicy
 from policies.scripted.poses import tcp_down, tcp_forward
-from policies.scripted.push import around_angle
+from policies.scripted.push import PUSH_PITCH_RAD, RELAX_S, PushBehaviour, around_angle
 from policies.scripted.toss import GRAVITY_M_S2, release_speed
 
 
@@ -146,3 +147,38 @@ def test_wrist_roll_limit_comes_from_the_last_joint():
     assert limits["ur5e"] is None  # +-2 pi
     assert limits["umi_gripper"] is None  # floating
     assert wrist_roll_limit(None) is None
+
+
+def _push_observation(t, tip_xy, bell_xy, goal_xy=(1.0, 0.0)):
+    """The push's privileged state: a 10 lb bell at ``bell_xy``, the goal disc (0.15 m) at ``goal_xy``."""
+    T_bell = geo.make_transform(np.eye(3), np.array([*bell_xy, 0.0]))
+    state = {"kettlebell_pose": T_bell, "goal_position": np.array([*goal_xy, 0.0]), "kettlebell_radius": np.array(0.065),
+             "kettlebell_height": np.array(0.19), "goal_radius": np.array(0.15)}
+    return Observation(t, tcp_forward(0.0, [*tip_xy, 0.025], PUSH_PITCH_RAD), 0.08, {}, state)
+
+
+def test_after_a_push_the_command_goes_back_to_the_hand_gently():
+    """The push's command leads the hand into the bell; the next plan starts there (no jump)
+    and reaches the observed hand after RELAX_S."""
+    behaviour = PushBehaviour(ScriptedOptions())
+    obs = _push_observation(3.0, (0.0, 0.0), (0.07, 0.0))
+    lead = tcp_forward(0.0, [0.15, 0.0, 0.025], PUSH_PITCH_RAD)
+    behaviour.plan = Plan(2.0, lead, 0.08).hold(5.0)  # commands 15 cm ahead of the hand
+    plan = behaviour._plan_from_hand(obs)
+    np.testing.assert_allclose(plan.pose_at(3.0)[0][:3, 3], lead[:3, 3], atol=1e-9)
+    np.testing.assert_allclose(plan.pose_at(3.0 + RELAX_S)[0][:3, 3], obs.T_task_tcp[:3, 3], atol=1e-9)
+
+
+def test_a_push_that_loses_the_bell_inside_the_goal_retreats_instead_of_starting_over():
+    behaviour = PushBehaviour(ScriptedOptions())
+    behaviour.update(_push_observation(0.0, (-0.3, 0.0), (0.0, 0.0)))
+    assert behaviour.phase == "approach"
+    behaviour.set_phase(1.0, "push")
+    beside = _push_observation(1.0, (0.94, 0.1), (0.94, 0.0))  # tip beside the bell: lost; bell 6 cm from the goal
+    behaviour.update(beside)
+    assert behaviour.phase == "retreat"
+    behaviour = PushBehaviour(ScriptedOptions())
+    behaviour.update(_push_observation(0.0, (-0.3, 0.0), (0.0, 0.0)))
+    behaviour.set_phase(1.0, "push")
+    behaviour.update(_push_observation(1.0, (0.5, 0.1), (0.5, 0.0)))  # lost half way: approach again
+    assert behaviour.phase == "approach"

@@ -171,8 +171,9 @@ def _ik_reach_error(T_target, iterations=300):
 
 
 def test_the_push_pose_is_in_reach_pointing_down_and_out_of_reach_level():
-    """Why the scripted push points the gripper down: 6 cm above the floor, 0.45 m ahead of the
-    base, the ARX5 on the Go2 reaches the tips with the gripper 60 deg down but not level."""
+    """Why the scripted push points the gripper down: finger tips 2.5 cm above the floor, 0.45 m
+    ahead of the base, the ARX5 on the Go2 reaches them with the gripper pointing straight down
+    but not level."""
     from policies.scripted.poses import tcp_forward
     from policies.scripted.push import PUSH_HEIGHT_M, PUSH_PITCH_RAD
 
