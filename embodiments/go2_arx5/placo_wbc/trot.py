@@ -31,8 +31,8 @@ velocity, and the feet follow it.
   polygon is the four anchors (the swing feet's at lift-off): two stance feet are a line,
   which no CoM margin fits, so the trot relies on its short swings instead of static balance.
 * **Measured** (floor scene, the kettlebell push's hand pose 6 cm above the floor carried
-  0.8 m forward, ``benchmarks/walk_tracking.py``): mean TCP error 0.95 / 1.43 / 2.31 cm at
-  0.05 / 0.1 / 0.2 m/s, no fall; the crawl on the same targets 12.0 / 13.6 / 14.6 cm.
+  0.8 m forward, ``benchmarks/walk_tracking.py``): mean TCP error 1.04 / 1.92 / 5.60 cm at
+  0.05 / 0.1 / 0.2 m/s, no fall; the crawl on the same targets 14.4 / 17.2 / 18.3 cm.
 
 ``stepping`` switches stepping on; ``gait = "trot"`` picks this gait.
 """
