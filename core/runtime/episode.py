@@ -11,7 +11,9 @@ Per physics tick (200 Hz):
 3. when the controller is due (its ``rate_hz``), odometry is read, the buffer is sampled at the
    controller's preview offsets, the :class:`~core.runtime.safety.SafetyLayer` checks the
    inputs, and the command goes to the embodiment's actuator (which applies its own delay);
-4. the actuator writes ``data.ctrl`` and MuJoCo steps.
+   the embodiment is asked whether the robot has fallen (``fall_reason``);
+4. the actuator writes ``data.ctrl`` and MuJoCo steps; the task's ``failure`` or a fall ends
+   the episode early, with that reason as its termination.
 
 The MCAP log is closed in a ``finally``: an exception or Ctrl-C leaves a valid file.
 """
@@ -162,6 +164,7 @@ class Episode:
         control_schedule = Schedule(p.controller.rate_hz)
         log = EpisodeLog(s.log_path, p.embodiment.joint_names, s.log_images) if s.log_path else None
         termination = "time_limit"
+        fall = ""  # the embodiment's fall reason, checked at the control rate
         last_image_log = -np.inf
         try:
             for _ in range(n_ticks):
@@ -204,6 +207,7 @@ class Episode:
                     else:
                         command = self.safety.limit(p.controller.step(state, reading, decision.preview), state)
                     self.actuator.set_command(command)
+                    fall = p.embodiment.fall_reason(self.actuator.T_world_base())
                     T_task_tcp = self.true_T_task_tcp()
                     if preview is not None:
                         T_target = self.buffer.current.sample_transforms(t)[0]
@@ -223,7 +227,7 @@ class Episode:
                     termination = "simulation_diverged"
                     self.record(self.clock.now, "termination", termination, log)
                     break
-                failure = p.task.failure(self.model, self.data) or p.embodiment.fall_reason(self.actuator.T_world_base())
+                failure = p.task.failure(self.model, self.data) or fall
                 if failure:
                     termination = failure
                     self.record(self.clock.now, "termination", failure, log)

@@ -11,8 +11,8 @@ back, a soft arm then slides under it.)
 
 Phases:
 
-* ``approach``: close the gripper, go up over the kettlebell's height, to above the point
-  :data:`STANDOFF_M` behind it on the goal line, down to push height.
+* ``approach``: open the fingers to the cradle, go up over the kettlebell's height, to above
+  the point :data:`STANDOFF_M` behind it on the goal line, down to push height.
 * ``push``: re-planned every call, a straight constant-speed line from the *commanded*
   pusher position (so the command leads the lagging TCP and keeps pushing: on a compliant arm
   the lead is what presses the hand against the bell, up to :data:`MAX_LEAD_M`). The bell is round
@@ -51,6 +51,7 @@ LOST_RAD = 0.8
 ARRIVED_M = 0.05
 RETREAT_M = 0.15
 RELAX_S = 1.0  # the command goes back to the hand this slowly after a push [s]
+RELAX_MIN_M = 0.01  # a command closer than this to the hand needs no going back [m]
 
 
 def around_angle(r: np.ndarray, u: np.ndarray) -> float:
@@ -94,7 +95,7 @@ class PushBehaviour(Behaviour):
             return self._push(obs, c, u, beta, remaining)
         if self.phase == "retreat" and t >= self.plan.end:
             self.set_phase(t, "done")
-        if self.phase == "done":  # hold where the retreat ended (its plan starts from the hand)
+        if self.phase == "done":  # hold where the retreat ended
             self.plan = self.new_plan(obs).hold(1.0)
         return self.plan
 
@@ -105,7 +106,7 @@ class PushBehaviour(Behaviour):
         yaw = float(np.arctan2(u[1], u[0]))
         clear = c[2] + float(s["kettlebell_height"]) + CLEAR_HEIGHT_M
         start = c[:2] - (radius + STANDOFF_M) * u
-        plan = self._plan_from_hand(obs)
+        plan = self._plan_letting_go(obs)
         here = plan.last.T[:3, 3]
         if here[2] < clear - 0.005:
             self.move(plan, tcp_forward(yaw, [here[0], here[1], clear], PUSH_PITCH_RAD), CRADLE_WIDTH_M)
@@ -144,20 +145,20 @@ class PushBehaviour(Behaviour):
         self.plan = plan
         return plan
 
-    def _plan_from_hand(self, obs: Observation) -> Plan:
+    def _plan_letting_go(self, obs: Observation) -> Plan:
         """A plan that first lets the push off: after a push the command may lead the hand by up
         to :data:`MAX_LEAD_M`, into the bell; the command goes back to the observed TCP over
         :data:`RELAX_S` (a plan from the lead would drag the hand through the bell, a jump back
         would fling a compliant arm that was pressing hard)."""
         plan = self.new_plan(obs)
         hand = obs.T_task_tcp[:3, 3]
-        if np.linalg.norm(hand - plan.last.T[:3, 3]) > ARRIVED_M / 5:
+        if np.linalg.norm(hand - plan.last.T[:3, 3]) > RELAX_MIN_M:
             plan.move_in(hand, RELAX_S)
         return plan
 
     def _retreat(self, obs: Observation, u: np.ndarray) -> Plan:
         self.set_phase(obs.t, "retreat")
-        plan = self._plan_from_hand(obs)
+        plan = self._plan_letting_go(obs)
         T = plan.last.T.copy()
         T[:2, 3] -= RETREAT_M * u
         T[2, 3] += 0.1

@@ -164,7 +164,7 @@ def test_after_a_push_the_command_goes_back_to_the_hand_gently():
     obs = _push_observation(3.0, (0.0, 0.0), (0.07, 0.0))
     lead = tcp_forward(0.0, [0.15, 0.0, 0.025], PUSH_PITCH_RAD)
     behaviour.plan = Plan(2.0, lead, 0.08).hold(5.0)  # commands 15 cm ahead of the hand
-    plan = behaviour._plan_from_hand(obs)
+    plan = behaviour._plan_letting_go(obs)
     np.testing.assert_allclose(plan.pose_at(3.0)[0][:3, 3], lead[:3, 3], atol=1e-9)
     np.testing.assert_allclose(plan.pose_at(3.0 + RELAX_S)[0][:3, 3], obs.T_task_tcp[:3, 3], atol=1e-9)
 
