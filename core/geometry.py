@@ -271,6 +271,12 @@ def is_rigid(T: np.ndarray, tol: float = 1e-5) -> bool:
 # --- distances ----------------------------------------------------------------------------
 
 
+def tilt_angle(R: np.ndarray) -> float:
+    """Angle [rad] between the z axis of rotation ``R`` ``(3, 3)`` (a frame in its parent) and
+    the parent's z axis: 0 upright, pi upside down."""
+    return float(np.arccos(np.clip(R[2, 2], -1.0, 1.0)))
+
+
 def geodesic_angle(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
     """Angle [rad] in ``[0, pi]`` of ``M = R_a R_b^T``: ``arccos((tr(M) - 1) / 2)`` (facts §5).
 

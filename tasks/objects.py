@@ -143,11 +143,6 @@ def free_velocity(model: mujoco.MjModel, data: mujoco.MjData, joint: str) -> np.
     return data.qvel[dadr : dadr + 6].copy()
 
 
-def tilt_angle(R_task_body: np.ndarray) -> float:
-    """Angle [rad] between a body's z axis and the task frame's z axis (upright = 0)."""
-    return float(np.arccos(np.clip(R_task_body[2, 2], -1.0, 1.0)))
-
-
 def geoms_in_contact(model: mujoco.MjModel, data: mujoco.MjData, a: set[int], b: set[int] | None = None) -> bool:
     """Whether any active contact joins a geom of ``a`` with one of ``b`` (``None``: any geom not in ``a``)."""
     for i in range(data.ncon):

@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
+from core import geometry as geo
 from core.capabilities import Capability
 from core.interfaces.embodiment import Embodiment
 from embodiments.go2_arx5 import description as desc
@@ -81,7 +82,7 @@ class Go2Arx5(Embodiment):
 
     def fall_reason(self, T_world_base: np.ndarray) -> str:
         height = float(T_world_base[2, 3])
-        tilt = float(np.arccos(np.clip(T_world_base[2, 2], -1.0, 1.0)))
+        tilt = geo.tilt_angle(T_world_base[:3, :3])
         if height < FALL_HEIGHT_M:
             return f"fell: base {height:.2f} m above the floor (below {FALL_HEIGHT_M} m)"
         if tilt > FALL_TILT_RAD:

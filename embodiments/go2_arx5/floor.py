@@ -11,7 +11,6 @@ import warnings
 from dataclasses import dataclass
 
 import mujoco
-import numpy as np
 
 from core import geometry as geo
 from core.sim.scene import PHYSICS_DT
@@ -58,4 +57,4 @@ def floor_scene(embodiment: Go2Arx5 | None = None, gripper_width: float = 0.05) 
 
 def base_tilt(data: mujoco.MjData, base_id: int) -> float:
     """Angle [rad] between the base z axis and the world vertical."""
-    return float(np.arccos(np.clip(data.xmat[base_id].reshape(3, 3)[2, 2], -1.0, 1.0)))
+    return geo.tilt_angle(data.xmat[base_id].reshape(3, 3))

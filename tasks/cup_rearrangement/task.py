@@ -38,7 +38,6 @@ from tasks.objects import (
     geoms_in_contact,
     geoms_with_prefix,
     set_free_pose,
-    tilt_angle,
 )
 from tasks.placement import context_capabilities, place_embodiment
 
@@ -146,7 +145,7 @@ class CupRearrangementTask(Task):
         ids = self._cache(model)
         T_cup, T_saucer = self._poses(model, data)
         unmet = []
-        if tilt_angle(T_cup[:3, :3]) > np.radians(o.tilt_tolerance_deg):
+        if geo.tilt_angle(T_cup[:3, :3]) > np.radians(o.tilt_tolerance_deg):
             unmet.append("cup not upright")
         if np.linalg.norm(T_cup[:2, 3] - T_saucer[:2, 3]) > o.centre_tolerance_m:
             unmet.append("cup not centred on the saucer")

@@ -25,7 +25,7 @@ from core.registry import BuildContext
 from core.umi import R_TCP_FORWARD
 from tasks.kettlebell_push import scene as sc
 from tasks.kettlebell_push.config import KettlebellPushOptions
-from tasks.objects import free_pose, free_velocity, set_free_pose, tilt_angle
+from tasks.objects import free_pose, free_velocity, set_free_pose
 from tasks.placement import place_embodiment
 
 #: the hand-held gripper starts behind the kettlebell [m]
@@ -92,12 +92,12 @@ class KettlebellPushTask(Task):
         unmet = []
         if np.linalg.norm(T[:2, 3] - self.goal_position(model)[:2]) > self.options.goal_radius_m:
             unmet.append("kettlebell outside the goal region")
-        if tilt_angle(T[:3, :3]) > np.radians(self.options.tilt_tolerance_deg):
+        if geo.tilt_angle(T[:3, :3]) > np.radians(self.options.tilt_tolerance_deg):
             unmet.append("kettlebell not upright")
         return unmet
 
     def failure(self, model: mujoco.MjModel, data: mujoco.MjData) -> str:
-        return "kettlebell tipped over" if tilt_angle(self._pose(model, data)[:3, :3]) > TIPPED_RAD else ""
+        return "kettlebell tipped over" if geo.tilt_angle(self._pose(model, data)[:3, :3]) > TIPPED_RAD else ""
 
     def privileged_state(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, np.ndarray]:
         """Ground truth in the task frame: ``kettlebell_pose`` ``(4, 4)`` (bottom centre),

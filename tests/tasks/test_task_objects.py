@@ -9,7 +9,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from core import geometry as geo
-from tasks.objects import add_round_wall, add_star_plate, free_pose, set_free_pose, tilt_angle
+from tasks.objects import add_round_wall, add_star_plate, free_pose, set_free_pose
 
 
 def _compiled(builder):
@@ -55,6 +55,6 @@ def test_free_pose_round_trip():
 @given(st.floats(0.0, np.pi), st.floats(-np.pi, np.pi))
 def test_tilt_angle_ignores_yaw(tilt, yaw):
     R = geo.yaw_rotation(yaw) @ geo.rotvec_to_matrix(np.array([tilt, 0.0, 0.0])) @ geo.yaw_rotation(-yaw)
-    assert tilt_angle(R) == pytest.approx(tilt, abs=1e-6)
+    assert geo.tilt_angle(R) == pytest.approx(tilt, abs=1e-6)
 
 

@@ -233,7 +233,7 @@ class PlacoWbc(Controller):
         o = self.options
         arm = self.embodiment.arm_joints
         if not frozen:
-            error = np.asarray(joints[arm] - q_measured[arm], dtype=np.float64)
+            error = joints[arm] - q_measured[arm]
             self._arm_integral = np.clip(self._arm_integral + o.arm_integral_gain_1_s * self.dt * error,
                                          -o.arm_integral_limit_rad, o.arm_integral_limit_rad)  # fmt: skip
         out = joints.copy()

@@ -169,16 +169,14 @@ def test_after_a_push_the_command_goes_back_to_the_hand_gently():
     np.testing.assert_allclose(plan.pose_at(3.0 + RELAX_S)[0][:3, 3], obs.T_task_tcp[:3, 3], atol=1e-9)
 
 
-def test_a_push_that_loses_the_bell_inside_the_goal_retreats_instead_of_starting_over():
+@pytest.mark.parametrize(
+    ("bell_x", "phase"),
+    [(0.94, "retreat"), (0.5, "approach")],  # lost 6 cm from the goal: done; lost half way: start over
+)
+def test_a_push_that_loses_the_bell_inside_the_goal_retreats_instead_of_starting_over(bell_x, phase):
     behaviour = PushBehaviour(ScriptedOptions())
     behaviour.update(_push_observation(0.0, (-0.3, 0.0), (0.0, 0.0)))
     assert behaviour.phase == "approach"
     behaviour.set_phase(1.0, "push")
-    beside = _push_observation(1.0, (0.94, 0.1), (0.94, 0.0))  # tip beside the bell: lost; bell 6 cm from the goal
-    behaviour.update(beside)
-    assert behaviour.phase == "retreat"
-    behaviour = PushBehaviour(ScriptedOptions())
-    behaviour.update(_push_observation(0.0, (-0.3, 0.0), (0.0, 0.0)))
-    behaviour.set_phase(1.0, "push")
-    behaviour.update(_push_observation(1.0, (0.5, 0.1), (0.5, 0.0)))  # lost half way: approach again
-    assert behaviour.phase == "approach"
+    behaviour.update(_push_observation(1.0, (bell_x, 0.1), (bell_x, 0.0)))  # the tip beside the bell: lost
+    assert behaviour.phase == phase
