@@ -10,21 +10,22 @@ Phases:
   again. Re-planned while the fingers are open if the ball rolled away (> 1 cm).
 * ``lift``: up :data:`LIFT_M`, hold; the ball's position in the TCP frame is measured. A ball
   that stayed behind sends it back to ``pick``.
-* ``windup``: turn the TCP level, pointing at the bin (so the released ball leaves between
-  the open finger tips, nothing above or below it), and go to the start of the throw; a
-  ball that moved in the hand by more than :data:`SLIP_M` sends it back to ``pick``. The
-  windup's plan already holds the throw, so the release time does not depend on when the
-  policy is called.
+* ``windup``: turn the TCP towards the bin, pitched down by :data:`THROW_START_PITCH_RAD`, and
+  go to the start of the throw; a ball that moved in the hand by more than :data:`SLIP_M`
+  sends it back to ``pick``. The windup's plan already holds the throw, so the release time
+  does not depend on when the policy is called.
 * ``throw`` (committed): along a straight line at
   :data:`THROW_ELEVATION_RAD` above the horizontal, accelerate at :data:`THROW_ACCEL_M_S2`
   to the release speed, coast :data:`COAST_S`, open the gripper at the release point, coast,
   decelerate. The release speed is the ballistic one that carries the ball's centre from the
   release point :data:`RELEASE_OFFSET` to :data:`AIM_HEIGHT_M` above the bin's centre; the
-  coasting lets the lagging hand reach the planned speed before the release.
+  coasting lets the lagging hand reach the planned speed before the release. While it speeds
+  up the hand turns level (a wrist flick), so at the release it points at the bin and the
+  ball leaves between the open finger tips, nothing above or below it.
 * ``done``: hold.
 
 Speeds of ordinary moves stay under the configured limits; only the throw is fast (about
-2.3 m/s at the release).
+1.9 m/s at the release).
 """
 
 from __future__ import annotations
@@ -49,11 +50,18 @@ CLOSE_S, GRIP_HOLD_S = 0.4, 0.3
 GRASP_WIDTH_TOLERANCE_M = 0.012
 REPLAN_MOVE_M = 0.01
 SLIP_M = 0.015
-#: where the ball's centre is released, relative to its start on the stand [m]: a little
-#: forward, well above the stand
-RELEASE_OFFSET = np.array([0.05, 0.0, 0.38])
+#: where the ball's centre is released, relative to its start on the stand [m]: forward of the
+#: stand and well above it. An arm on a body behind the stand throws from there with its arm
+#: reaching out, not folded: 5 cm forward, the Go2 + ARX5's wrist came to lie over its own
+#: shoulder, where its joints can hardly move the hand towards the bin at all, and the ball
+#: left at 0.15 m/s forward and 1.3 m/s up (drops that rolled near the bin: 56 % of 50)
+RELEASE_OFFSET = np.array([0.25, 0.0, 0.35])
 AIM_HEIGHT_M = 0.05  # the ball's centre passes this high above the bin's floor centre
 THROW_ELEVATION_RAD = np.radians(45.0)
+#: the hand starts the throw pitched down this much and turns level by the release [rad]: the
+#: wrist's turn adds to the hand's speed what the arm's joint speed limits leave out (Go2 +
+#: ARX5: 1.68 m/s at the release instead of 1.03 m/s with a level hand all the way)
+THROW_START_PITCH_RAD = np.radians(30.0)
 #: a short, hard throw: at 25 m/s^2 and 0.06 s of coasting the whole swing (speed-up, coast,
 #: release, coast, stop) is 0.49 m long instead of 1.0 m at 12 m/s^2 and 0.12 s. The longer
 #: one started 27 cm behind and 35 cm below the release (for the Go2 + ARX5, inside its
@@ -165,16 +173,20 @@ class TossBehaviour(Behaviour):
         e = THROW_ELEVATION_RAD
         d = np.array([h[0] * np.cos(e), h[1] * np.cos(e), np.sin(e)])
         v = release_speed(release, target, e)
-        R = geo.yaw_rotation(yaw) @ R_TCP_FORWARD
-        offset = R @ self.p_tcp_ball  # TCP -> ball centre, task frame
+        R_release = geo.yaw_rotation(yaw) @ R_TCP_FORWARD
+        right = np.array([h[1], -h[0], 0.0])  # turning about it tips the finger tips up
+        R_start = geo.rotvec_to_matrix(-THROW_START_PITCH_RAD * right) @ R_release
         accel_s = v / THROW_ACCEL_M_S2
         accel_m = 0.5 * v * accel_s
         ball_start = release - d * (accel_m + v * COAST_S)
+        turned_in_accel = accel_m / (accel_m + v * COAST_S)  # share of the turn done while speeding up
+        offset = R_release @ self.p_tcp_ball  # TCP -> ball centre at the release, task frame
 
         plan = self.new_plan(obs)
-        self.move(plan, geo.make_transform(R, ball_start - offset)).hold(0.3).mark("throw")
-        plan.move_in(release - offset - d * v * COAST_S, accel_s, v=v * d)
-        plan.move_in(release - offset, COAST_S, v=v * d).mark("release")
+        self.move(plan, geo.make_transform(R_start, ball_start - R_start @ self.p_tcp_ball)).hold(0.3).mark("throw")
+        flick = THROW_START_PITCH_RAD * right
+        plan.move_in(release - offset - d * v * COAST_S, accel_s, v=v * d, turn=flick * turned_in_accel)
+        plan.move_in(release - offset, COAST_S, v=v * d, turn=flick * (1.0 - turned_in_accel)).mark("release")
         plan.move_in(release - offset + d * v * OPEN_RAMP_S, OPEN_RAMP_S, width=OPEN_M, v=v * d)
         plan.move_in(release - offset + d * v * COAST_S, COAST_S - OPEN_RAMP_S, v=v * d)
         plan.move_in(release - offset + d * (v * COAST_S + accel_m), accel_s).hold(1.0)
