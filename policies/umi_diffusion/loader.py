@@ -9,7 +9,8 @@
 The weights go into :class:`~.model.UmiDiffusionModel` with ``strict=True`` after a check
 that reports every missing, unexpected or misshapen parameter by name. The model is built on
 the ``meta`` device and the memory-mapped tensors become its parameters (no copy, no random
-initialisation), so opening a multi-GB file costs little more than reading its pickle.
+initialisation; only a tensor off a 64-byte boundary is copied), so opening a multi-GB file
+costs little more than reading its pickle.
 """
 
 from __future__ import annotations
@@ -31,6 +32,10 @@ WEIGHTS_FILE = "weights.safetensors"
 CONVERTED_FORMAT = "mobilize-umi-diffusion"
 #: how many offending names an error message lists
 _LIST_AT_MOST = 8
+#: byte alignment of every parameter's memory [B] (torch's CPU allocator gives 64): a tensor
+#: memory-mapped at an unaligned file offset (safetensors aligns to 8) sends the vectorised
+#: kernels down another path, and the same weights then predict values a few 1e-7 apart
+TENSOR_ALIGNMENT = 64
 
 
 def _names(keys: list[str]) -> str:
@@ -38,11 +43,18 @@ def _names(keys: list[str]) -> str:
     return ", ".join(keys[:_LIST_AT_MOST]) + more
 
 
+def _aligned(tensor: torch.Tensor) -> torch.Tensor:
+    """``tensor``, or a copy of it when its memory is off a :data:`TENSOR_ALIGNMENT` boundary."""
+    return tensor if tensor.data_ptr() % TENSOR_ALIGNMENT == 0 else tensor.clone()
+
+
 def load_weights(model: torch.nn.Module, state_dict: dict[str, torch.Tensor], source: str, assign: bool = False) -> None:
     """``model.load_state_dict(state_dict, strict=True)`` with errors that name the parameters.
 
     ``assign=True`` makes the (memory-mapped) tensors the parameters instead of copying them,
-    for a model built on the ``meta`` device; tensors of another dtype are cast first.
+    for a model built on the ``meta`` device; tensors of another dtype are cast first, and a
+    tensor not at a :data:`TENSOR_ALIGNMENT` boundary is copied to one, so the model computes
+    the same, bit for bit, whichever file its weights came from.
     """
     own = model.state_dict()
     missing = sorted(set(own) - set(state_dict))
@@ -63,7 +75,7 @@ def load_weights(model: torch.nn.Module, state_dict: dict[str, torch.Tensor], so
             f"{source}: the weights do not match the architecture its config describes: " + "; ".join(problems)
         )
     if assign:
-        state_dict = {k: v if v.dtype == own[k].dtype else v.to(own[k].dtype) for k, v in state_dict.items()}
+        state_dict = {k: _aligned(v if v.dtype == own[k].dtype else v.to(own[k].dtype)) for k, v in state_dict.items()}
     model.load_state_dict(state_dict, strict=True, assign=assign)
 
 

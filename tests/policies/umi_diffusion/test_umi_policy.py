@@ -19,7 +19,7 @@ from policies.umi_diffusion.config import UmiDiffusionOptions
 from policies.umi_diffusion.convert import convert, info
 from policies.umi_diffusion.fixtures import TINY_VIT, fixture_cfg, write_fixture_checkpoint
 from policies.umi_diffusion.interpolation import resolve_config
-from policies.umi_diffusion.loader import load_model
+from policies.umi_diffusion.loader import TENSOR_ALIGNMENT, load_model
 from policies.umi_diffusion.policy import UmiDiffusionPolicy
 from policies.umi_diffusion.spec import PolicySpec
 
@@ -152,6 +152,14 @@ def test_convert_round_trip_gives_identical_outputs(tiny_ckpt, tmp_path):
         np.testing.assert_array_equal(x.gripper, y.gripper)
     assert info(out)["spec"] == info(tiny_ckpt)["spec"]
     assert info(tiny_ckpt)["source"]["pickles_ignored"] == ["epoch", "global_step"]
+
+
+def test_converted_weights_sit_on_aligned_memory(tiny_ckpt, tmp_path):
+    """safetensors maps tensors at 8-byte offsets; vectorised kernels on such memory compute a few
+    1e-7 off the same weights elsewhere, so the loader moves them to 64-byte boundaries."""
+    model, _ = load_model(convert(tiny_ckpt, tmp_path / "conv"))
+    offsets = {k: v.data_ptr() % TENSOR_ALIGNMENT for k, v in model.state_dict().items()}
+    assert not {k: o for k, o in offsets.items() if o}
 
 
 def test_dt_override_is_used_and_warned_about(tiny_ckpt, caplog):
