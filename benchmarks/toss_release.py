@@ -1,7 +1,7 @@
 """Benchmark: how fast each body releases the ball in the scripted toss.
 
 The scripted toss plans a swing that lets go of the ball at the speed that carries it into the
-bin (``policies.scripted.toss.release_speed``, about 2.2 m/s at 45 deg). Whether a body can
+bin (``policies.scripted.toss.release_speed``, about 1.9 m/s at 45 deg). Whether a body can
 throw is whether it reaches that speed. For each run config (default: the toss on
 ``umi_gripper``, ``ur5e`` and ``go2_arx5``), ``N`` seeded episodes run through
 :func:`core.runtime.run.run_episodes` with the ``scripted`` policy; a probe takes the ball's

@@ -63,10 +63,11 @@ THROW_ELEVATION_RAD = np.radians(45.0)
 #: ARX5: 1.68 m/s at the release instead of 1.03 m/s with a level hand all the way)
 THROW_START_PITCH_RAD = np.radians(30.0)
 #: a short, hard throw: at 25 m/s^2 and 0.06 s of coasting the whole swing (speed-up, coast,
-#: release, coast, stop) is 0.49 m long instead of 1.0 m at 12 m/s^2 and 0.12 s. The longer
-#: one started 27 cm behind and 35 cm below the release (for the Go2 + ARX5, inside its
-#: trunk) and stopped 0.96 m above the floor, out of its reach; tracking the recorded swing it
-#: fell in 10 of 10 episodes, the short one in 1 of 5 (``mobilize eval-controller``).
+#: release, coast, stop) to 2.2 m/s was 0.49 m long (0.36 m to 1.85 m/s) instead of 1.0 m at
+#: 12 m/s^2 and 0.12 s. The longer one started 27 cm behind and 35 cm below the release (for the
+#: Go2 + ARX5, inside its trunk) and stopped 0.96 m above the floor, out of its reach; tracking
+#: the recorded swing it fell in 10 of 10 episodes, the short one in 1 of 5
+#: (``mobilize eval-controller``).
 THROW_ACCEL_M_S2 = 25.0
 COAST_S = 0.06  # constant speed before the release (and after it)
 OPEN_RAMP_S = 0.03
