@@ -23,7 +23,8 @@ Phases:
   while the goal line is re-aimed each call. The line stops where the kettlebell would reach
   the goal. A command more than :data:`MAX_LEAD_M` ahead of the observed tip is pulled back
   (no wind-up when blocked). If ``|beta| > LOST_RAD`` or the tip is far from the bell:
-  ``approach`` again, unless the bell is already well inside the goal (half its radius).
+  ``approach`` again, unless the bell is already well inside the goal
+  (:data:`LOST_INSIDE_GOAL_SHARE` of its radius).
 * ``retreat``: the kettlebell within :data:`ARRIVED_M` of the goal: back off and up, ``done``.
 """
 
@@ -49,9 +50,12 @@ MAX_AROUND_SPEED_M_S = 0.1
 MAX_LEAD_M = 0.2
 LOST_RAD = 0.8
 ARRIVED_M = 0.05
-RETREAT_M = 0.15
+RETREAT_M = 0.15  # after the push the hand backs off this far from the bell [m]
+RETREAT_UP_M = 0.1  # and rises this much [m]
 RELAX_S = 1.0  # the command goes back to the hand this slowly after a push [s]
 RELAX_MIN_M = 0.01  # a command closer than this to the hand needs no going back [m]
+#: a bell lost within this share of the goal radius is left where it is (retreat), not approached again
+LOST_INSIDE_GOAL_SHARE = 0.5
 
 
 def around_angle(r: np.ndarray, u: np.ndarray) -> float:
@@ -89,7 +93,7 @@ class PushBehaviour(Behaviour):
                 return self._retreat(obs, u)
             beta = around_angle(tip - c, u)
             if abs(beta) > LOST_RAD or np.linalg.norm(tip - c) > radius + 2 * STANDOFF_M:
-                if remaining < 0.5 * float(s["goal_radius"]):
+                if remaining < LOST_INSIDE_GOAL_SHARE * float(s["goal_radius"]):
                     return self._retreat(obs, u)
                 return self._approach(obs, s, u)
             return self._push(obs, c, u, beta, remaining)
@@ -161,7 +165,7 @@ class PushBehaviour(Behaviour):
         plan = self._plan_letting_go(obs)
         T = plan.last.T.copy()
         T[:2, 3] -= RETREAT_M * u
-        T[2, 3] += 0.1
+        T[2, 3] += RETREAT_UP_M
         self.move(plan, T).hold(0.5)
         self.plan = plan
         return plan

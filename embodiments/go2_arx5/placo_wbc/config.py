@@ -92,3 +92,18 @@ class PlacoWbcOptions(BaseModel):
     trot_stop_m: float = Field(0.03, gt=0.0, description="trot: stop once the body is this close to its goal [m]")
     trot_stop_yaw_rad: float = Field(0.1, gt=0.0, description="trot: and turned this close [rad]")
     trot_settle_m: float = Field(0.02, gt=0.0, description="trot: and every foot this close to its default place [m]")
+
+
+#: the **balance options**: stronger pulls of the base towards its stance pose and of the CoM
+#: towards its place over the feet (``--controller-options`` / ``[controller] options``). On
+#: targets out of reach the defaults lean and crouch after them and tip the robot over; with
+#: these the hand falls short instead. Measured (README, "Status"): the paper's random recipe
+#: 94 % survival of 50 (defaults 0 %), its pushing recipe 100 % of 50 (defaults 0 %); on the
+#: recorded sets the toss stays within 2 cm / 3 deg (1.48 cm, 1.06 deg) but the cup does not
+#: (2.13 cm, 3.87 deg; defaults 1.24 cm, 2.38 deg), so they are not the defaults.
+BALANCE_OPTIONS = {
+    "base_position_weight": 1.0,
+    "base_height_weight": 10.0,
+    "base_orientation_weight": 0.5,
+    "com_centering_weight": 10.0,
+}
