@@ -31,28 +31,10 @@ from core.config import PluginChoice, load_config, resolve
 from core.registry import default_registry
 from core.runtime.episode import Episode
 from core.runtime.run import run_episodes
+from tasks.ball_toss.release import ReleaseProbe
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ("configs/toss_umi_gripper.toml", "configs/toss_ur5e.toml", "configs/toss_go2_arx5.toml")
-
-
-class ReleaseProbe:
-    """Step hook: the ball's task-frame velocity ``(3,)`` [m/s] at the release (None before)."""
-
-    def __init__(self) -> None:
-        self.held = False
-        self.velocity: np.ndarray | None = None
-
-    def __call__(self, episode: Episode) -> None:
-        if self.velocity is not None:
-            return
-        state = episode.parts.task.privileged_state(episode.model, episode.data)
-        width = episode.actuator.read_state(episode.data.time).gripper_width
-        diameter = 2.0 * float(state["ball_radius"])
-        if width < diameter:
-            self.held = True  # the fingers have closed on the ball
-        elif self.held and width > diameter:
-            self.velocity = np.asarray(state["ball_velocity"], dtype=float).copy()
 
 
 def measure(config: Path, episodes: int, seed: int) -> dict:

@@ -175,8 +175,8 @@ class TossBehaviour(Behaviour):
         d = np.array([h[0] * np.cos(e), h[1] * np.cos(e), np.sin(e)])
         v = release_speed(release, target, e)
         R_release = geo.yaw_rotation(yaw) @ R_TCP_FORWARD
-        right = np.array([h[1], -h[0], 0.0])  # turning about it tips the finger tips up
-        R_start = geo.rotvec_to_matrix(-THROW_START_PITCH_RAD * right) @ R_release
+        flick = THROW_START_PITCH_RAD * np.array([h[1], -h[0], 0.0])  # about the right: tips the finger tips up
+        R_start = geo.rotvec_to_matrix(-flick) @ R_release
         accel_s = v / THROW_ACCEL_M_S2
         accel_m = 0.5 * v * accel_s
         ball_start = release - d * (accel_m + v * COAST_S)
@@ -185,7 +185,6 @@ class TossBehaviour(Behaviour):
 
         plan = self.new_plan(obs)
         self.move(plan, geo.make_transform(R_start, ball_start - R_start @ self.p_tcp_ball)).hold(0.3).mark("throw")
-        flick = THROW_START_PITCH_RAD * right
         plan.move_in(release - offset - d * v * COAST_S, accel_s, v=v * d, turn=flick * turned_in_accel)
         plan.move_in(release - offset, COAST_S, v=v * d, turn=flick * (1.0 - turned_in_accel)).mark("release")
         plan.move_in(release - offset + d * v * OPEN_RAMP_S, OPEN_RAMP_S, width=OPEN_M, v=v * d)

@@ -12,32 +12,22 @@ from core.config import load_config, resolve
 from core.registry import default_registry
 from core.runtime.episode import Episode, EpisodeSettings
 from core.runtime.run import build_parts
+from tasks.ball_toss.release import ReleaseProbe
 
 CONFIG = Path(__file__).resolve().parents[3] / "configs" / "toss_go2_arx5.toml"
 
 
-def test_go2_throws_the_ball_into_the_bin():
+def test_go2_throws_the_ball_towards_the_bin():
     resolved = resolve(load_config(CONFIG), default_registry())
     parts = build_parts(resolved, 3)
     episode = Episode(parts, EpisodeSettings(seed=3, smoothing_window_s=resolved.config.run.smoothing_window_s))
-    release = {"held": False, "velocity": None}
-
-    def probe(ep: Episode) -> None:  # the ball's velocity when the fingers open wider than the ball
-        if release["velocity"] is not None:
-            return
-        state = parts.task.privileged_state(ep.model, ep.data)
-        width, diameter = ep.actuator.read_state(ep.data.time).gripper_width, 2.0 * float(state["ball_radius"])
-        if width < diameter:
-            release["held"] = True
-        elif release["held"]:
-            release["velocity"] = np.array(state["ball_velocity"], dtype=float)
-
+    probe = ReleaseProbe()
     episode.step_hooks.append(probe)
     result = episode.run()
     assert result.success and result.survived
     state = parts.task.privileged_state(episode.model, episode.data)
     assert np.linalg.norm(state["ball_position"][:2] - state["bin_position"][:2]) < 0.35  # m
-    v = release["velocity"]
+    v = probe.velocity
     assert v is not None
     planned = parts.policy.behaviour.release_speed
     assert np.linalg.norm(v) > 0.8 * planned  # thrown (a drop leaves at a fraction of it)
