@@ -29,10 +29,27 @@ def contact_jacobian(model: pin.Model, data: pin.Data, q: np.ndarray, frame_ids:
     return np.vstack([pin.getFrameJacobian(model, data, f, pin.LOCAL_WORLD_ALIGNED)[:3] for f in frame_ids])
 
 
-def standing_torques(model: pin.Model, data: pin.Data, q: np.ndarray, frame_ids: list[int]) -> tuple[np.ndarray, np.ndarray]:
-    """``(tau (18,), f (3k,))``: joint torques [N m] and foot forces [N] holding ``q`` static."""
+def standing_torques(
+    model: pin.Model,
+    data: pin.Data,
+    q: np.ndarray,
+    frame_ids: list[int],
+    external: tuple[int, np.ndarray] | None = None,
+    external_joints: slice | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(tau (18,), f (3k,))``: joint torques [N m] and foot forces [N] holding ``q`` static.
+
+    ``external``: ``(frame_id, F)``, a force ``F`` ``(3,)`` [N, world-aligned] acting on the
+    robot at that frame (an object pushing back on the hand); the feet and joints then hold it
+    too (``g`` becomes ``g - J^T F``), or only the joints ``external_joints`` (controller order)
+    of them: the others' torques stay those of gravity and the feet's forces."""
     g = pin.computeGeneralizedGravity(model, data, q)
     Jc = contact_jacobian(model, data, q, frame_ids)
+    load = np.zeros(model.nv)  # generalized force of the external force
+    if external is not None:
+        frame_id, force = external
+        load = pin.getFrameJacobian(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED)[:3].T @ np.asarray(force, float)
+        g = g - load
     A = Jc[:, :NV_BASE].T  # (6, 3k): base rows of Jc^T (3 force, then 3 moment rows)
     w_inv = np.tile([1.0 / HORIZONTAL_WEIGHT, 1.0 / HORIZONTAL_WEIGHT, 1.0], len(frame_ids))
     if len(frame_ids) >= 3:  # least norm in the weighted metric
@@ -42,4 +59,8 @@ def standing_torques(model: pin.Model, data: pin.Data, q: np.ndarray, frame_ids:
         rows = np.array([FORCE_ROW_WEIGHT] * 3 + [1.0] * 3)
         f = w_half * np.linalg.lstsq(rows[:, None] * A * w_half, rows * g[:NV_BASE], rcond=None)[0]
     tau = g[NV_BASE:] - Jc[:, NV_BASE:].T @ f
+    if external_joints is not None:
+        others = np.ones(len(tau), dtype=bool)
+        others[external_joints] = False
+        tau[others] += load[NV_BASE:][others]
     return tau, f

@@ -61,6 +61,12 @@ class PlacoWbcOptions(BaseModel):
         description="integral action on the arm: each second the command moves by this share of the IK-minus-measured "
         "joint error (a steady load, such as a push, no longer bends the soft wrist) [1/s]; 0: off",
     )
+    hand_force_feedforward: bool = Field(
+        False, description="the legs' static torques also hold the force on the hand estimated from the arm's torques "
+        "(a push's reaction; see hand_force.py)",
+    )
+    hand_force_time_constant_s: float = Field(0.2, ge=0.0, description="low-pass filter of the hand force estimate [s]")
+    hand_force_max_n: float = Field(40.0, ge=0.0, description="largest hand force the legs' feed-forward holds [N]")
     arm_integral_limit_rad: float = Field(0.3, ge=0.0, description="largest integral offset per arm joint [rad]")
     max_target_jump_m: float = Field(0.5, gt=0.0, description="hold when a target moves more than this in one step [m]")
     min_base_height_m: float = Field(0.15, gt=0.0, description="fallen below this base height [m]")

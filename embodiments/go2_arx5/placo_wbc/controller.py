@@ -46,6 +46,7 @@ from embodiments.go2_arx5.placo_wbc import safety
 from embodiments.go2_arx5.placo_wbc.config import PlacoWbcOptions
 from embodiments.go2_arx5.placo_wbc.estimator import LegOdometry, level_rotation, task_in_world
 from embodiments.go2_arx5.placo_wbc.gait import CrawlGait, planar_frame
+from embodiments.go2_arx5.placo_wbc.hand_force import HandForceEstimator
 from embodiments.go2_arx5.placo_wbc.ik import WholeBodyIK
 from embodiments.go2_arx5.placo_wbc.reference import rate_limited
 from embodiments.go2_arx5.placo_wbc.trot import TrotGait
@@ -79,6 +80,8 @@ class PlacoWbc(Controller):
         self.model = embodiment.pinocchio_model()
         self.data = self.model.createData()
         self.foot_ids = [self.model.getFrameId(f) for f in embodiment.foot_frames]
+        self.hand_force = HandForceEstimator(self.model, "tcp", embodiment.arm_joints, o.hand_force_time_constant_s,
+                                             o.hand_force_max_n)  # fmt: skip
         self.leg_odometry = LegOdometry(self.model, embodiment.foot_frames, o.imu_tilt_time_constant_s)
         T_floor_base = embodiment.standing_base_transform()
         feet_floor = geo.transform_points(T_floor_base, foot_positions_in_base(self.model, self.q_default))
@@ -101,6 +104,7 @@ class PlacoWbc(Controller):
         self._gripper = 0.0
         self._arm_integral = np.zeros(len(self.embodiment.joint_names[self.embodiment.arm_joints]))
         self.leg_odometry.reset()
+        self.hand_force.reset()
         self.last_hold_reason = ""
 
     def reset(self, state: RobotState) -> None:
@@ -220,11 +224,22 @@ class PlacoWbc(Controller):
         torque = np.zeros(n)
         if o.gravity_feedforward:
             ids = [f for f, on in zip(self.foot_ids, self.gait.stance) if on]
-            torque = statics.standing_torques(self.model, self.data, q, ids)[0]
+            legs = slice(0, self.embodiment.arm_joints.start)  # the arm's torques are what the load is read from
+            torque = statics.standing_torques(self.model, self.data, q, ids, self._hand_load(q, measured), legs)[0]
         self.last_hold_reason = reason if hold else ""
         lo, hi = self.embodiment.gripper_range
         self._last = JointCommand(t, joints, velocity, torque, float(np.clip(self._gripper, lo, hi)), hold=hold)
         return self._last
+
+    def _hand_load(self, q: np.ndarray, measured: RobotState) -> tuple[int, np.ndarray] | None:
+        """``(tcp frame id, F)`` for the legs' static torques (``hand_force_feedforward``), or None."""
+        if not self.options.hand_force_feedforward:
+            return None
+        arm = self.embodiment.arm_joints
+        q_measured = q.copy()
+        q_measured[pm.NQ_BASE :] = measured.q
+        force = self.hand_force.update(q_measured, measured.tau[arm], self.dt)
+        return self.hand_force.tcp_id, force
 
     def _with_arm_integral(self, joints: np.ndarray, q_measured: np.ndarray, frozen: bool) -> np.ndarray:
         """``joints`` ``(n,)`` [rad] with the arm's integral offset added: the offset grows by

@@ -80,6 +80,31 @@ def test_static_feedforward_on_a_diagonal_pair_carries_the_weight_and_balances_w
     assert abs(residual @ line) > 0.5  # the default CoM is 2.6 cm off the diagonal: about 5 N m left
 
 
+def test_static_feedforward_with_a_hand_force_balances_it_on_the_feet_and_only_the_named_joints():
+    """A force on the hand: the feet's forces carry it too (base rows: weight and F), and with
+    ``external_joints`` = the legs, the arm's torques stay the gravity-only ones."""
+    e = Go2Arx5()
+    model = e.pinocchio_model()
+    data = model.createData()
+    q = pm.configuration(e.standing_base_transform(), e.default_joint_positions())
+    ids = [model.getFrameId(n) for n in e.foot_frames]
+    tcp = model.getFrameId("tcp")
+    force = np.array([-20.0, 5.0, 3.0])  # on the robot, world axes [N]
+    tau0, _ = statics.standing_torques(model, data, q, ids)
+    tau, f = statics.standing_torques(model, data, q, ids, (tcp, force))
+    assert f.reshape(4, 3).sum(axis=0) + force == pytest.approx([0.0, 0.0, 18.877 * 9.81], abs=1e-6)
+    g = pin.computeGeneralizedGravity(model, data, q)
+    J_tcp = pin.getFrameJacobian(model, data, tcp, pin.LOCAL_WORLD_ALIGNED)[:3]
+    Jc = statics.contact_jacobian(model, data, q, ids)
+    np.testing.assert_allclose(J_tcp.T @ force + Jc.T @ f + np.r_[np.zeros(6), tau], g, atol=1e-6)  # static
+    legs = slice(0, 12)
+    tau_legs, f_legs = statics.standing_torques(model, data, q, ids, (tcp, force), legs)
+    np.testing.assert_allclose(tau_legs[legs], tau[legs])
+    np.testing.assert_allclose(f_legs, f)
+    np.testing.assert_allclose(tau_legs[e.arm_joints], tau0[e.arm_joints], atol=1e-9)
+    assert np.abs(tau[e.arm_joints] - tau0[e.arm_joints]).max() > 1.0  # the load does act on the arm
+
+
 def test_torques_are_clipped_to_the_published_limits():
     scene = floor_scene(Go2Arx5(Go2Arx5Options(motor_delay_s=0.0)))
     e = scene.embodiment

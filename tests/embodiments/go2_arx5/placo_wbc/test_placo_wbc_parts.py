@@ -15,6 +15,7 @@ from embodiments.go2_arx5.embodiment import Go2Arx5
 from embodiments.go2_arx5.placo_wbc.config import PlacoWbcOptions
 from embodiments.go2_arx5.placo_wbc.estimator import LegOdometry, level_rotation, task_in_world
 from embodiments.go2_arx5.placo_wbc.gait import feet_frame
+from embodiments.go2_arx5.placo_wbc.hand_force import HandForceEstimator
 from embodiments.go2_arx5.placo_wbc.ik import SELF_COLLISION_PAIRS, WholeBodyIK, clockwise
 from embodiments.go2_arx5.placo_wbc.reference import rate_limited
 
@@ -267,3 +268,28 @@ def test_ik_keeps_the_hand_off_the_body(self_collision):
         assert clearance >= options.self_collision_margin_m - 1e-3
     else:
         assert clearance < 0.0
+
+
+@settings(max_examples=20, deadline=None)
+@given(force=vectors, arm=st.lists(st.floats(-1.0, 1.0), min_size=6, max_size=6).map(np.array))
+def test_hand_force_estimate_inverts_the_arm_statics(force, arm):
+    """For any arm pose and hand force (up to 17 N per axis), the arm torques that hold it
+    statically (``g - J^T F``) give back ``F``; the filter converges to it and the cap holds."""
+    model = E.pinocchio_model()
+    data = model.createData()
+    q_joints = E.default_joint_positions()
+    q_joints[E.arm_joints] += 0.5 * arm
+    q = pm.configuration(E.standing_base_transform(), q_joints)
+    force = 10.0 * force
+    g = pin.computeGeneralizedGravity(model, data, q)
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    J = pin.getFrameJacobian(model, data, model.getFrameId("tcp"), pin.LOCAL_WORLD_ALIGNED)[:3]
+    tau = (g - J.T @ force)[6:][E.arm_joints]
+    estimator = HandForceEstimator(model, "tcp", E.arm_joints, time_constant_s=0.2, max_force_n=40.0)
+    np.testing.assert_allclose(estimator.measure(q, tau), force, atol=1e-6)
+    for _ in range(100):  # 2 s at 50 Hz: ten time constants
+        estimator.update(q, tau, 0.02)
+    np.testing.assert_allclose(estimator.force, force, atol=1e-3)
+    capped = HandForceEstimator(model, "tcp", E.arm_joints, time_constant_s=0.0, max_force_n=5.0)
+    assert np.linalg.norm(capped.update(q, tau, 0.02)) <= 5.0 + 1e-9

@@ -101,7 +101,7 @@ def test_a_low_orientation_weight_lets_the_position_go_first_in_a_fast_swing():
     assert orn_low > orn_high, (orn_low, orn_high)
 
 
-def _held_against_a_push(options, force_n=(-20.0, 0.0, 0.0), duration_s=4.0):
+def _held_against_a_push(options, force_n=(-20.0, 0.0, 0.0), duration_s=4.0, controller_out=None):
     """Mean TCP position error [m] over the last second, the target 10 cm ahead and a steady
     force ``force_n`` [N] (world) on the gripper, as a kettlebell pushes back on the hand. The
     feet get non-creeping friction (elliptic cones, ``impratio`` 100): with MuJoCo's defaults
@@ -110,6 +110,8 @@ def _held_against_a_push(options, force_n=(-20.0, 0.0, 0.0), duration_s=4.0):
     scene.model.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     scene.model.opt.impratio = 100.0
     controller = PlacoWbc(options, embodiment=scene.embodiment)
+    if controller_out is not None:
+        controller_out.append(controller)
     T0 = scene.actuator.T_world_tcp()
     T0[0, 3] += 0.10
     scene.data.xfrc_applied[scene.model.body("gripper").id, :3] = force_n
@@ -127,6 +129,26 @@ def test_arm_integral_action_holds_the_hand_against_a_steady_push():
     with_integral = _held_against_a_push(PlacoWbcOptions(arm_integral_gain_1_s=5.0))
     assert without > 0.10, without
     assert with_integral < 0.6 * without, (with_integral, without)
+
+
+def test_the_hand_force_estimate_reads_a_steady_push_and_the_legs_then_hold_it():
+    """The arm's torques give the 20 N on the gripper (measured -19.7, 0, -0.4 N), and with the
+    legs' static torques holding it the body no longer gives way: the hand stays 1.0 cm off its
+    target instead of 7.9 cm (arm integral 5 / s in both)."""
+    controllers = []
+    without = _held_against_a_push(PlacoWbcOptions(arm_integral_gain_1_s=5.0))
+    held = _held_against_a_push(PlacoWbcOptions(arm_integral_gain_1_s=5.0, hand_force_feedforward=True),
+                                controller_out=controllers)  # fmt: skip
+    np.testing.assert_allclose(controllers[0].hand_force.force, [-20.0, 0.0, 0.0], atol=2.0)
+    assert held < 0.3 * without, (held, without)
+
+
+def test_the_hand_force_estimate_is_near_zero_without_a_load():
+    scene = floor_scene()
+    controller = PlacoWbc(PlacoWbcOptions(hand_force_feedforward=True), embodiment=scene.embodiment)
+    T0 = scene.actuator.T_world_tcp()
+    run(scene, controller, lambda t: T0, 2.0)
+    assert np.linalg.norm(controller.hand_force.force) < 2.0, controller.hand_force.force
 
 
 def test_the_arm_integral_is_capped_frozen_in_a_hold_and_leaves_the_legs_alone():
