@@ -16,7 +16,8 @@ UMI's: features that say where things are. Two stages (``mobilize train-policy
    **targets read from the demonstration itself**: the TCP positions of the
    episode's key poses (:func:`key_frames`: where the gripper first closes, where it next
    opens) and the action chunk's positions, all expressed in the frame's TCP frame and
-   standardised per dimension. No simulator state is used, so any UMI-layout dataset works.
+   standardised per dimension (``--encoder-pretrain-rotations``: also the key poses' and the
+   action steps' rotations, for the handle's direction). No simulator state is used, so any UMI-layout dataset works.
    The head is discarded.
 2. The encoder is frozen. :func:`cached_features` runs it once over every frame with the
    inference-time ``"deterministic"`` transform (centre crop + resize, no colour jitter);
@@ -81,22 +82,33 @@ def key_frames(widths: np.ndarray) -> tuple[int, int]:
 
 
 def episode_key_poses(ds: UmiDataset) -> np.ndarray:
-    """``(N, 2, 3)``: for every frame, its episode's close and reopen TCP positions [m], task frame."""
-    out = np.empty((len(ds), 2, 3))
+    """``(N, 2, 4, 4)``: for every frame, its episode's close and reopen TCP poses, task frame."""
+    out = np.empty((len(ds), 2, 4, 4))
     start = 0
     for end in ds.episode_ends:
         close, reopen = key_frames(ds.gripper_width[start:end])
-        out[start:end, 0] = ds.T_task_tcp[start + close, :3, 3]
-        out[start:end, 1] = ds.T_task_tcp[start + reopen, :3, 3]
+        out[start:end, 0] = ds.T_task_tcp[start + close]
+        out[start:end, 1] = ds.T_task_tcp[start + reopen]
         start = int(end)
     return out
 
 
-def pretrain_targets(ds: UmiDataset, idx: np.ndarray, key_poses: np.ndarray, actions: np.ndarray) -> np.ndarray:
-    """``(B, 6 + 3 * horizon)`` targets of frames ``idx``: the key positions in each frame's TCP
-    frame [m], then the action chunk's positions ``actions[..., :3]`` (already relative)."""
-    rel = geo.transform_points(geo.invert_transform(ds.T_task_tcp[idx])[:, None], key_poses[idx])
-    return np.concatenate([rel.reshape(len(idx), -1), actions[..., :3].reshape(len(idx), -1)], axis=-1)
+def pretrain_targets(
+    ds: UmiDataset, idx: np.ndarray, key_poses: np.ndarray, actions: np.ndarray, rotations: bool = False
+) -> np.ndarray:
+    """Targets of frames ``idx``: the key positions in each frame's TCP frame [m] ``(B, 6)``,
+    then the action chunk's positions ``actions[..., :3]`` (already relative), ``(B, 3 * horizon)``.
+    With ``rotations`` the key poses' rotations in the frame's TCP frame (rot6d, ``(B, 12)``)
+    follow the key positions, and each action step gives its rot6d too: ``(B, 18 + 9 * horizon)``
+    (the wrist turn the demonstration makes, for the handle)."""
+    T_tcp_task = geo.invert_transform(ds.T_task_tcp[idx])[:, None]
+    rel = geo.transform_points(T_tcp_task, key_poses[idx][..., :3, 3])
+    parts = [rel.reshape(len(idx), -1)]
+    if rotations:
+        R_rel = T_tcp_task[..., :3, :3] @ key_poses[idx][..., :3, :3]
+        parts.append(geo.matrix_to_rot6d(R_rel).reshape(len(idx), -1))
+    parts.append(actions[..., : 9 if rotations else 3].reshape(len(idx), -1))
+    return np.concatenate(parts, axis=-1)
 
 
 def pretrain_encoder(
@@ -111,9 +123,11 @@ def pretrain_encoder(
     log: Callable[[str], None] | None = print,
     log_every: int = 50,
     augmentation: str = "umi",
+    rotations: bool = False,
 ) -> list[float]:
     """Stage 1 (see the module docstring): trains ``model.obs_encoder`` in place, with the images
-    through ``augmentation`` (:data:`~.augment.MODES`); returns the losses (MSE of the
+    through ``augmentation`` (:data:`~.augment.MODES`) and the rotation targets with
+    ``rotations`` (:func:`pretrain_targets`); returns the losses (MSE of the
     standardised targets; 1.0 is predicting the mean)."""
     if steps < 1:
         raise ConfigError(f"encoder pre-training needs at least one step, got {steps}")
@@ -126,7 +140,7 @@ def pretrain_encoder(
     key_poses = episode_key_poses(ds)
     probe = rng.choice(len(ds), size=min(len(ds), 2048), replace=False)
     probe_actions = np.stack([make_sample(ds, model.spec, int(i), bounds, images=False)[1] for i in probe])
-    y = pretrain_targets(ds, probe, key_poses, probe_actions)
+    y = pretrain_targets(ds, probe, key_poses, probe_actions, rotations)
     mean, std = y.mean(0), np.maximum(y.std(0), 1e-3)
     with torch.no_grad():
         dim = model.encode(sample_batch(ds, model.spec, probe[:2], bounds, device)[0]).shape[-1]
@@ -142,7 +156,7 @@ def pretrain_encoder(
     for step in range(steps):
         idx = rng.integers(0, len(ds), batch_size)
         obs, actions = sample_batch(ds, model.spec, idx, bounds, device)
-        target = pretrain_targets(ds, idx, key_poses, actions.cpu().numpy())
+        target = pretrain_targets(ds, idx, key_poses, actions.cpu().numpy(), rotations)
         target = torch.as_tensor(target, dtype=torch.float32, device=device)
         target = (target - mean_t) / std_t
         loss = F.mse_loss(head(model.encode(obs)), target)

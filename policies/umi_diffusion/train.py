@@ -171,6 +171,7 @@ def train_policy(
     encoder_pretrain_steps: int = 0,
     encoder_pretrain_batch_size: int = 32,
     encoder_pretrain_augmentation: str = "umi",
+    encoder_pretrain_rotations: bool = False,
     image_obs_horizon: int = 2,
     low_dim_obs_horizon: int = 2,
     low_dim_noise: float = 0.0,
@@ -236,7 +237,8 @@ def train_policy(
             copy_encoder(model, encoder_from, dev)
         else:
             pretrain_encoder(model, ds, steps=encoder_pretrain_steps, batch_size=encoder_pretrain_batch_size, rng=rng,
-                             device=dev, log=log, augmentation=encoder_pretrain_augmentation)  # fmt: skip
+                             device=dev, log=log, augmentation=encoder_pretrain_augmentation,
+                             rotations=encoder_pretrain_rotations)  # fmt: skip
         model.obs_encoder.requires_grad_(False)
         features = standardise_features(model, cached_features(model, ds, dev, log=log))
         cached = CachedSamples(model, ds, features, log=log)

@@ -27,6 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "freeze it and train the U-Net on its cached features (0: UMI's end-to-end training)")
     parser.add_argument("--encoder-pretrain-batch-size", type=int, default=32,
                         help="batch size of the pre-training stage (images are encoded at every step)")
+    parser.add_argument("--encoder-pretrain-rotations", action="store_true",
+                        help="pre-train the encoder on the key poses' and action steps' rotations too (the handle's direction)")
     parser.add_argument("--encoder-pretrain-augmentation", choices=("umi", "deterministic"), default="umi",
                         help="images of the pre-training stage: UMI's training transform (random crop, colour jitter) "
                              "or the inference one (centre crop: what the camera sees stays where it is)")
@@ -67,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
                           save_every=args.save_every, encoder_pretrain_steps=args.encoder_pretrain_steps,
                           encoder_pretrain_batch_size=args.encoder_pretrain_batch_size,
                           encoder_pretrain_augmentation=args.encoder_pretrain_augmentation,
+                          encoder_pretrain_rotations=args.encoder_pretrain_rotations,
                           image_obs_horizon=args.image_obs_horizon, low_dim_obs_horizon=args.low_dim_obs_horizon,
                           low_dim_noise=args.low_dim_noise, use_commands=args.use_commands,
                           encoder_from=args.encoder_from)  # fmt: skip

@@ -77,10 +77,10 @@ def test_key_frames_are_the_first_close_and_the_next_reopen():
 def test_key_poses_belong_to_each_frames_own_episode(dataset):
     _, ds = dataset
     poses = episode_key_poses(ds)
-    np.testing.assert_allclose(poses[0, 0], ds.T_task_tcp[10, :3, 3])
-    np.testing.assert_allclose(poses[39, 1], ds.T_task_tcp[30, :3, 3])
-    np.testing.assert_allclose(poses[40, 0], ds.T_task_tcp[40 + 15, :3, 3])
-    np.testing.assert_allclose(poses[79, 1], ds.T_task_tcp[40 + 30, :3, 3])
+    np.testing.assert_allclose(poses[0, 0], ds.T_task_tcp[10])
+    np.testing.assert_allclose(poses[39, 1], ds.T_task_tcp[30])
+    np.testing.assert_allclose(poses[40, 0], ds.T_task_tcp[40 + 15])
+    np.testing.assert_allclose(poses[79, 1], ds.T_task_tcp[40 + 30])
 
 
 @settings(max_examples=30, deadline=None)
@@ -93,8 +93,25 @@ def test_targets_are_key_positions_in_the_tcp_frame(dataset, i):
     y = pretrain_targets(ds, np.array([i]), poses, actions)[0]
     T = ds.T_task_tcp[i]
     for k in range(2):
-        np.testing.assert_allclose(T[:3, :3] @ y[3 * k : 3 * k + 3] + T[:3, 3], poses[i, k], atol=1e-9)
+        np.testing.assert_allclose(T[:3, :3] @ y[3 * k : 3 * k + 3] + T[:3, 3], poses[i, k, :3, 3], atol=1e-9)
     np.testing.assert_allclose(y[6:], actions[0, :, :3].reshape(-1))
+
+
+@settings(max_examples=30, deadline=None)
+@given(i=st.integers(0, 79))
+def test_rotation_targets_are_key_rotations_in_the_tcp_frame(dataset, i):
+    """With ``rotations``: key positions, then the key rotations (rot6d) that turn the frame's
+    TCP into the key pose's, then every action step's position and rot6d."""
+    _, ds = dataset
+    poses = episode_key_poses(ds)
+    actions = make_sample(ds, fixture_spec("small", image_size=IMAGE), i, ds.episode_bounds(), images=False)[1][None]
+    y = pretrain_targets(ds, np.array([i]), poses, actions, rotations=True)[0]
+    T = ds.T_task_tcp[i]
+    np.testing.assert_allclose(y[:6], pretrain_targets(ds, np.array([i]), poses, actions)[0, :6])
+    for k in range(2):
+        R_rel = geo.rot6d_to_matrix(y[6 + 6 * k : 12 + 6 * k])
+        np.testing.assert_allclose(T[:3, :3] @ R_rel, poses[i, k, :3, :3], atol=1e-9)
+    np.testing.assert_allclose(y[18:], actions[0, :, :9].reshape(-1))
 
 
 def test_cached_condition_equals_the_policys_own_encoding(dataset):
@@ -117,11 +134,12 @@ def test_cached_condition_equals_the_policys_own_encoding(dataset):
     torch.testing.assert_close(actions, torch.from_numpy(np.stack([s[1] for s in samples])))
 
 
-def test_pretraining_fits_the_key_poses(dataset):
+@pytest.mark.parametrize("rotations", [False, True])
+def test_pretraining_fits_the_key_poses(dataset, rotations):
     _, ds = dataset
     model = _model(ds)
     losses = pretrain_encoder(model, ds, steps=60, batch_size=16, rng=np.random.default_rng(0),
-                              device=torch.device("cpu"), log=None)  # fmt: skip
+                              device=torch.device("cpu"), log=None, rotations=rotations)  # fmt: skip
     assert np.mean(losses[-10:]) < 0.5 * np.mean(losses[:10])
     with pytest.raises(ConfigError, match="at least one step"):
         pretrain_encoder(model, ds, steps=0, batch_size=4, rng=np.random.default_rng(0), device=torch.device("cpu"))
