@@ -59,7 +59,7 @@ def standing_torques(
         rows = np.array([FORCE_ROW_WEIGHT] * 3 + [1.0] * 3)
         f = w_half * np.linalg.lstsq(rows[:, None] * A * w_half, rows * g[:NV_BASE], rcond=None)[0]
     tau = g[NV_BASE:] - Jc[:, NV_BASE:].T @ f
-    if external_joints is not None:
+    if external is not None and external_joints is not None:
         others = np.ones(len(tau), dtype=bool)
         others[external_joints] = False
         tau[others] += load[NV_BASE:][others]

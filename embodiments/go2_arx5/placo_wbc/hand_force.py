@@ -18,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from embodiments.go2_arx5.pinocchio_model import NQ_BASE, NV_BASE
+from embodiments.go2_arx5.statics import contact_jacobian
 
 
 class HandForceEstimator:
@@ -39,9 +40,7 @@ class HandForceEstimator:
         """The unfiltered static estimate ``(3,)`` [N] at configuration ``q`` ``(nq,)``."""
         assert q.shape == (self.model.nq,) and q.shape[0] > NQ_BASE
         g = pin.computeGeneralizedGravity(self.model, self.data, q)
-        pin.computeJointJacobians(self.model, self.data, q)
-        pin.updateFramePlacements(self.model, self.data)
-        J = pin.getFrameJacobian(self.model, self.data, self.tcp_id, pin.LOCAL_WORLD_ALIGNED)[:3, self.arm_v]
+        J = contact_jacobian(self.model, self.data, q, [self.tcp_id])[:, self.arm_v]
         return np.linalg.lstsq(J.T, g[self.arm_v] - np.asarray(tau_arm, float), rcond=None)[0]
 
     def update(self, q: np.ndarray, tau_arm: np.ndarray, dt: float) -> np.ndarray:

@@ -18,6 +18,7 @@ from embodiments.go2_arx5.placo_wbc.gait import feet_frame
 from embodiments.go2_arx5.placo_wbc.hand_force import HandForceEstimator
 from embodiments.go2_arx5.placo_wbc.ik import SELF_COLLISION_PAIRS, WholeBodyIK, clockwise
 from embodiments.go2_arx5.placo_wbc.reference import rate_limited
+from embodiments.go2_arx5.statics import contact_jacobian
 
 E = Go2Arx5()
 
@@ -282,9 +283,7 @@ def test_hand_force_estimate_inverts_the_arm_statics(force, arm):
     q = pm.configuration(E.standing_base_transform(), q_joints)
     force = 10.0 * force
     g = pin.computeGeneralizedGravity(model, data, q)
-    pin.computeJointJacobians(model, data, q)
-    pin.updateFramePlacements(model, data)
-    J = pin.getFrameJacobian(model, data, model.getFrameId("tcp"), pin.LOCAL_WORLD_ALIGNED)[:3]
+    J = contact_jacobian(model, data, q, [model.getFrameId("tcp")])
     tau = (g - J.T @ force)[6:][E.arm_joints]
     estimator = HandForceEstimator(model, "tcp", E.arm_joints, time_constant_s=0.2, max_force_n=40.0)
     np.testing.assert_allclose(estimator.measure(q, tau), force, atol=1e-6)
