@@ -45,11 +45,10 @@ def standing_torques(
     of them: the others' torques stay those of gravity and the feet's forces."""
     g = pin.computeGeneralizedGravity(model, data, q)
     Jc = contact_jacobian(model, data, q, frame_ids)
-    load = np.zeros(model.nv)  # generalized force of the external force
     if external is not None:
         frame_id, force = external
         load = pin.getFrameJacobian(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED)[:3].T @ np.asarray(force, float)
-        g = g - load
+        g = g - load  # ``load``: the external force's generalized force
     A = Jc[:, :NV_BASE].T  # (6, 3k): base rows of Jc^T (3 force, then 3 moment rows)
     w_inv = np.tile([1.0 / HORIZONTAL_WEIGHT, 1.0 / HORIZONTAL_WEIGHT, 1.0], len(frame_ids))
     if len(frame_ids) >= 3:  # least norm in the weighted metric

@@ -80,6 +80,7 @@ class PlacoWbc(Controller):
         self.model = embodiment.pinocchio_model()
         self.data = self.model.createData()
         self.foot_ids = [self.model.getFrameId(f) for f in embodiment.foot_frames]
+        self.leg_joints = slice(0, embodiment.arm_joints.start)  #: the legs in the controller order
         self.hand_force = HandForceEstimator(self.model, "tcp", embodiment.arm_joints, o.hand_force_time_constant_s,
                                              o.hand_force_max_n)  # fmt: skip
         self.leg_odometry = LegOdometry(self.model, embodiment.foot_frames, o.imu_tilt_time_constant_s)
@@ -224,8 +225,9 @@ class PlacoWbc(Controller):
         torque = np.zeros(n)
         if o.gravity_feedforward:
             ids = [f for f, on in zip(self.foot_ids, self.gait.stance) if on]
-            legs = slice(0, self.embodiment.arm_joints.start)  # the arm's torques are what the load is read from
-            torque = statics.standing_torques(self.model, self.data, q, ids, self._hand_load(q, measured), legs)[0]
+            # only the legs hold the hand's load: the arm's torques are what it is read from
+            torque = statics.standing_torques(self.model, self.data, q, ids, self._hand_load(q, measured),
+                                              self.leg_joints)[0]  # fmt: skip
         self.last_hold_reason = reason if hold else ""
         lo, hi = self.embodiment.gripper_range
         self._last = JointCommand(t, joints, velocity, torque, float(np.clip(self._gripper, lo, hi)), hold=hold)

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from embodiments.go2_arx5.pinocchio_model import NQ_BASE, NV_BASE
+from embodiments.go2_arx5.pinocchio_model import NV_BASE
 from embodiments.go2_arx5.statics import contact_jacobian
 
 
@@ -38,7 +38,6 @@ class HandForceEstimator:
 
     def measure(self, q: np.ndarray, tau_arm: np.ndarray) -> np.ndarray:
         """The unfiltered static estimate ``(3,)`` [N] at configuration ``q`` ``(nq,)``."""
-        assert q.shape == (self.model.nq,) and q.shape[0] > NQ_BASE
         g = pin.computeGeneralizedGravity(self.model, self.data, q)
         J = contact_jacobian(self.model, self.data, q, [self.tcp_id])[:, self.arm_v]
         return np.linalg.lstsq(J.T, g[self.arm_v] - np.asarray(tau_arm, float), rcond=None)[0]
