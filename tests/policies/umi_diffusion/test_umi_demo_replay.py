@@ -8,7 +8,8 @@ the controller. A policy that predicted perfectly could do no better than this.
 
 Chunks built from the *measured* poses (UMI's actions) need the planned anchor and the squeeze;
 chunks built from the expert's *commanded* poses (recorded by ``collect``) succeed as UMI runs
-them, composed onto the observed pose with the widths as they are.
+them, composed onto the observed pose with the widths as they are. And what the network is
+given during the replay is what training gives it for the same frame.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from core.runtime.run import build_parts
 from core.runtime.safety import SafetyConfig
 from policies.umi_diffusion.collect import collect
 from policies.umi_diffusion.dataset import make_sample, open_dataset
+from policies.umi_diffusion.fixtures import write_fixture_checkpoint
 
 CONFIG = "configs/cup_umi_diffusion.toml"
 SEED = 0
@@ -45,7 +47,9 @@ def measured(demo):
     return replace(demo, commanded_T_task_tcp=None, commanded_gripper_width=None)
 
 
-def _replay(ds, **options):
+def _replay(ds, inputs=None, episode_length_s=None, **options):
+    """Run the episode with the network replaced by the demonstration; ``inputs``, a list, gets
+    ``(frame, network input batch)`` of every prediction."""
     cfg = load_config(CONFIG)
     opts = {"checkpoint": CHECKPOINT, "augmentation": "deterministic", "num_threads": 1} | options
     cfg = cfg.model_copy(update={"run": cfg.run.model_copy(update={"seed": SEED}),
@@ -63,11 +67,13 @@ def _replay(ds, **options):
 
     def demonstrated_chunk(batch, generator=None):
         i = min(int(round(now["t"] * 59.94)), last)
+        if inputs is not None:
+            inputs.append((i, {k: v[0].numpy().copy() for k, v in batch.items()}, policy.spec))
         return torch.from_numpy(make_sample(ds, policy.spec, i, bounds, images=False)[1])[None]
 
     policy.predict, policy.model.predict_action = timed_predict, demonstrated_chunk
     safety = SafetyConfig.model_validate({**parts.embodiment.safety_overrides(), **resolved.config.safety})
-    episode = Episode(parts, EpisodeSettings(seed=SEED, episode_length_s=cfg.run.episode_length_s,
+    episode = Episode(parts, EpisodeSettings(seed=SEED, episode_length_s=episode_length_s or cfg.run.episode_length_s,
                                              smoothing_window_s=cfg.run.smoothing_window_s, safety=safety))  # fmt: skip
     result = episode.run()
     T_cup, _ = parts.task._poses(episode.model, episode.data)
@@ -97,3 +103,27 @@ def test_measured_chunks_composed_onto_the_measured_pose_lose_the_lag_at_every_r
 def test_measured_chunks_without_the_squeeze_do_not_lift_the_cup(measured):
     result, cup, unmet = _replay(measured, anchor="planned", gripper_width_offset_m=0.0)
     assert not result.success and "cup not centred on the saucer" in unmet
+
+
+def test_the_deployed_observations_are_the_training_samples_of_the_same_frame(demo, tmp_path):
+    """What the network sees while the demonstration is replayed equals what training gives it
+    for the frame at the observation time: the same image history (no frame offset: a frame
+    earlier or later matches worse while the arm moves), the same relative poses and widths.
+    A train/deploy mismatch (timing, crop, frames, conventions) fails here, not in success rates."""
+    size = demo.images.shape[1]  # a checkpoint trained on these images has their size (train-policy)
+    checkpoint = write_fixture_checkpoint(tmp_path / "matching.ckpt", image_size=size)
+    inputs = []
+    _replay(demo, inputs=inputs, episode_length_s=1.2, checkpoint=str(checkpoint), anchor="observed",
+            gripper_width_offset_m=0.0)  # fmt: skip
+    bounds, last = demo.episode_bounds(), len(demo) - 1
+    assert len(inputs) >= 5
+    for i, batch, spec in inputs[1:]:  # frame 0: the arm has not moved yet, every shift matches
+        training = make_sample(demo, spec, i, bounds)[0]
+        assert batch.keys() == training.keys()
+        for key, value in batch.items():
+            if key in {k.name for k in spec.rgb_keys}:
+                shifted = {s: make_sample(demo, spec, int(np.clip(i + s, 0, last)), bounds)[0][key] for s in range(-3, 4)}
+                mismatch = {s: float(np.abs(value - image).mean()) for s, image in shifted.items()}
+                assert mismatch[0] < 0.01 and mismatch[0] == min(mismatch.values()), (i, key, mismatch)
+            else:
+                np.testing.assert_allclose(value, training[key], atol=0.01, err_msg=f"frame {i}: {key}")
