@@ -77,6 +77,9 @@ class PlacoWbcOptions(BaseModel):
     gait: Literal["crawl", "trot"] = Field("crawl", description="crawl: one foot at a time, static; trot: diagonal pairs")
     step_trigger_m: float = Field(0.25, gt=0.0, description="start stepping when the base should move this far [m]")
     step_trigger_yaw_rad: float = Field(0.35, gt=0.0, description="or turn this much [rad]")
+    walking_yaw_deadband_rad: float = Field(
+        0.0, ge=0.0, description="while walking, the body turns to face the target beyond this bearing [rad]"
+    )
     max_step_m: float = Field(0.12, gt=0.0, description="longest foot displacement of one step [m]")
     max_step_yaw_rad: float = Field(0.2, gt=0.0, description="largest base turn per gait cycle [rad]")
     step_height_m: float = Field(0.06, gt=0.0, description="swing foot apex above the ground [m]")

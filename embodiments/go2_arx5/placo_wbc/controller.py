@@ -200,14 +200,20 @@ class PlacoWbc(Controller):
         return self._command(t, q, q_prev, hold=bool(reason), reason=reason, measured=state)
 
     def _base_goal(self, T_W_target: np.ndarray) -> tuple[float, float, float]:
-        """Feet-frame pose (x, y, yaw) in ``W`` that puts the target at the comfortable reach."""
+        """Feet-frame pose (x, y, yaw) in ``W`` that puts the target at the comfortable reach,
+        turned to face it: standing, only beyond ``step_trigger_yaw_rad`` of bearing; walking
+        (and the target more than half the reach away), beyond ``walking_yaw_deadband_rad``."""
         o = self.options
         c, yaw = self.gait.frame()
         T_feet = planar_frame(c, yaw)
         p = geo.transform_points(geo.invert_transform(T_feet), T_W_target[:3, 3])
         reach = self.gait.T_feet_base[:2, 3] + np.array([o.reach_x_m, 0.0])
         bearing = float(np.arctan2(p[1] - self.gait.T_feet_base[1, 3], p[0] - self.gait.T_feet_base[0, 3]))
-        goal_yaw = yaw + bearing if abs(bearing) > o.step_trigger_yaw_rad else yaw
+        # standing, the body turns only for a large bearing; walking, it keeps facing a target that is
+        # not right over it (else a yaw the feet slip into under a hand load is never turned back)
+        far = float(np.hypot(p[0] - self.gait.T_feet_base[0, 3], p[1] - self.gait.T_feet_base[1, 3])) > 0.5 * o.reach_x_m
+        deadband = o.walking_yaw_deadband_rad if self.gait.walking and far else o.step_trigger_yaw_rad
+        goal_yaw = yaw + bearing if abs(bearing) > deadband else yaw
         goal_xy = T_W_target[:2, 3] - geo.yaw_rotation(goal_yaw)[:2, :2] @ reach
         return float(goal_xy[0]), float(goal_xy[1]), float(goal_yaw)
 
