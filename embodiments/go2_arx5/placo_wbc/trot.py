@@ -7,7 +7,8 @@ velocity, and the feet follow it.
 
 * **Velocity**: towards the ``goal`` (x, y, yaw of the feet frame in ``W``), proportional with
   ``trot_gain_1_s``, capped at ``trot_max_speed_m_s`` / ``trot_max_yaw_rate_rad_s`` and changed
-  by at most ``trot_max_acceleration_m_s2`` (and the same in rad) per second.
+  by at most ``trot_max_acceleration_m_s2`` (and the same in rad) per second. The controller
+  sets the goal's yaw facing the target while walking (``walking_yaw_deadband_rad``).
 * **Timing**: walking starts with ``trot_start_s`` on all four feet while the CoM moves over
   the diagonals' crossing (below). Then a pair swings for ``trot_swing_s``, both pairs stand
   for ``trot_double_support_s``, and the other pair swings. A swing foot follows a
@@ -30,8 +31,8 @@ velocity, and the feet follow it.
   that (the arm's mass), and each diagonal pair would tip the body its own way. The support
   polygon is the four anchors (the swing feet's at lift-off): two stance feet are a line,
   which no CoM margin fits, so the trot relies on its short swings instead of static balance.
-* **Measured** (floor scene, the kettlebell push's hand pose 6 cm above the floor carried
-  0.8 m forward, ``benchmarks/walk_tracking.py``): mean TCP error 1.04 / 1.92 / 5.60 cm at
+* **Measured** (floor scene, the kettlebell push's hand pose, pointing down with the finger tips
+  2.5 cm above the floor, carried 0.8 m forward, ``benchmarks/walk_tracking.py``): mean TCP error 1.00 / 1.91 / 5.39 cm at
   0.05 / 0.1 / 0.2 m/s, no fall; the crawl on the same targets 14.4 / 17.2 / 18.3 cm.
 
 ``stepping`` switches stepping on; ``gait = "trot"`` picks this gait.
