@@ -25,7 +25,10 @@ Phases:
   (no wind-up when blocked). If ``|beta| > LOST_RAD`` or the tip is far from the bell:
   ``approach`` again, unless the bell is already well inside the goal
   (:data:`LOST_INSIDE_GOAL_SHARE` of its radius).
-* ``retreat``: the kettlebell within :data:`ARRIVED_M` of the goal: back off and up, ``done``.
+* ``retreat``: the kettlebell within :data:`ARRIVED_M` of the goal: let go, lift the hand
+  straight up, ``done``. (Pushing on to 5 cm from the goal's centre and then backing off 15 cm
+  made a legged robot walk again after a success, and fall: on the Go2 12 of 100 pushes that had
+  reached the goal ended in a fall or a tipped bell, 6 with this end.)
 """
 
 from __future__ import annotations
@@ -49,13 +52,13 @@ AROUND_GAIN_1_S = 3.0
 MAX_AROUND_SPEED_M_S = 0.1
 MAX_LEAD_M = 0.2
 LOST_RAD = 0.8
-ARRIVED_M = 0.05
-RETREAT_M = 0.15  # after the push the hand backs off this far from the bell [m]
-RETREAT_UP_M = 0.1  # and rises this much [m]
+ARRIVED_M = 0.10  # the push ends with the bell this close to the goal's centre (goal radius 0.15 m) [m]
+RETREAT_M = 0.0  # after the push the hand backs off this far from the bell (none: it lifts straight up) [m]
+RETREAT_UP_M = 0.05  # and rises this much [m]
 RELAX_S = 1.0  # the command goes back to the hand this slowly after a push [s]
 RELAX_MIN_M = 0.01  # a command closer than this to the hand needs no going back [m]
 #: a bell lost within this share of the goal radius is left where it is (retreat), not approached again
-LOST_INSIDE_GOAL_SHARE = 0.5
+LOST_INSIDE_GOAL_SHARE = 0.8
 
 
 def around_angle(r: np.ndarray, u: np.ndarray) -> float:

@@ -171,7 +171,8 @@ def test_after_a_push_the_command_goes_back_to_the_hand_gently():
 
 @pytest.mark.parametrize(
     ("bell_x", "phase"),
-    [(0.94, "retreat"), (0.5, "approach")],  # lost 6 cm from the goal: done; lost half way: start over
+    # lost 6 or 11 cm from the goal (radius 15 cm): done; lost half way: start over
+    [(0.94, "retreat"), (0.89, "retreat"), (0.5, "approach")],
 )
 def test_a_push_that_loses_the_bell_inside_the_goal_retreats_instead_of_starting_over(bell_x, phase):
     behaviour = PushBehaviour(ScriptedOptions())

@@ -11,6 +11,7 @@ from core.config import load_config, resolve
 from core.registry import default_registry
 from core.runtime.episode import Episode, EpisodeSettings
 from core.runtime.run import build_parts
+from policies.scripted.push import ARRIVED_M
 from tasks.cup_rearrangement import scene as cup_scene
 
 CONFIGS = Path(__file__).resolve().parents[3] / "configs"
@@ -60,7 +61,8 @@ def test_push_episode_succeeds():
     assert phases(parts)[:2] == ["approach", "push"] and phases(parts)[-1] == "done"
     state = parts.task.privileged_state(ep.model, ep.data)
     miss = np.linalg.norm(state["kettlebell_pose"][:2, 3] - state["goal_position"][:2])
-    assert miss < 0.06  # m: the expert stops 5 cm short of the centre, well inside the 15 cm region
+    # the expert stops within ARRIVED_M (10 cm) of the centre, 5 cm inside the 15 cm region
+    assert miss < ARRIVED_M + 0.01
 
 
 def test_toss_episode_lands_in_the_bin():
