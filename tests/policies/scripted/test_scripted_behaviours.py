@@ -17,7 +17,7 @@ from policies.scripted.cup import MAX_GRASP_SKEW_RAD, choose_grasp_yaw, plan_gra
 from policies.scripted.plan import Plan
 from policies.scripted.policy import BEHAVIOURS, ScriptedPolicy
 from policies.scripted.poses import tcp_down, tcp_forward
-from policies.scripted.push import PUSH_PITCH_RAD, RELAX_S, PushBehaviour, around_angle
+from policies.scripted.push import PUSH_PITCH_RAD, RELAX_S, RETREAT_UP_M, PushBehaviour, around_angle
 from policies.scripted.toss import GRAVITY_M_S2, release_speed
 
 
@@ -181,3 +181,19 @@ def test_a_push_that_loses_the_bell_inside_the_goal_retreats_instead_of_starting
     behaviour.set_phase(1.0, "push")
     behaviour.update(_push_observation(1.0, (bell_x, 0.1), (bell_x, 0.0)))  # the tip beside the bell: lost
     assert behaviour.phase == phase
+
+
+def test_a_push_ends_10_cm_from_the_goal_by_lifting_the_hand_straight_up():
+    """Bell within ARRIVED_M (10 cm) of the goal's centre: the push ends. The hand lets go and
+    rises RETREAT_UP_M where it is; backing off made a legged robot walk again after a success."""
+    behaviour = PushBehaviour(ScriptedOptions())
+    behaviour.update(_push_observation(0.0, (-0.3, 0.0), (0.0, 0.0)))
+    behaviour.set_phase(1.0, "push")
+    behaviour.update(_push_observation(1.0, (0.735, 0.0), (0.8, 0.0)))  # 20 cm to go: pushing
+    assert behaviour.phase == "push"
+    obs = _push_observation(2.0, (0.845, 0.0), (0.91, 0.0))  # 9 cm to go
+    plan = behaviour.update(obs)
+    assert behaviour.phase == "retreat"
+    end = plan.pose_at(plan.end)[0][:3, 3]
+    np.testing.assert_allclose(end[:2], obs.T_task_tcp[:2, 3], atol=1e-9)
+    assert end[2] == pytest.approx(obs.T_task_tcp[2, 3] + RETREAT_UP_M)
