@@ -29,9 +29,7 @@ import numpy as np
 import pinocchio as pin
 
 from embodiments.go2_arx5 import pinocchio_model as pm
-from embodiments.go2_arx5.floor import floor_scene
-from embodiments.go2_arx5.placo_wbc.config import PlacoWbcOptions
-from embodiments.go2_arx5.placo_wbc.controller import PlacoWbc
+from embodiments.go2_arx5.placo_wbc.floor_run import converged_ik
 from policies.scripted.poses import tcp_forward
 from policies.scripted.push import PUSH_HEIGHT_M, PUSH_PITCH_RAD
 from tasks.kettlebell_push.config import KettlebellPushOptions
@@ -56,13 +54,7 @@ def pushes(reach: float, size: KettlebellSize) -> dict[str, tuple[np.ndarray, np
 
 def budget(T_target: np.ndarray, contact: np.ndarray, angle: float, force_needed: float) -> dict:
     """Solve the IK for ``T_target`` and return the arm's clip shares and the largest push force."""
-    scene = floor_scene()
-    controller = PlacoWbc(PlacoWbcOptions(), embodiment=scene.embodiment)
-    controller.reset(scene.actuator.read_state(0.0))
-    controller.ik.set_tcp_target(T_target)
-    for _ in range(IK_ITERATIONS):
-        controller.ik.set_base_reference(controller.gait.base_reference())
-        controller.ik.solve()
+    scene, controller = converged_ik(T_target, IK_ITERATIONS)
     reach_error = float(np.linalg.norm(controller.ik.frame("tcp")[:3, 3] - T_target[:3, 3]))
     model, data = controller.model, controller.data
     q = controller.ik.q  # placo's configuration is pinocchio's (free flyer first)

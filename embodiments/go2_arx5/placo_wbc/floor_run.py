@@ -15,7 +15,8 @@ import numpy as np
 
 from core import geometry as geo
 from core.values import JointCommand, OdometryReading, PreviewTargets
-from embodiments.go2_arx5.floor import FloorScene
+from embodiments.go2_arx5.floor import FloorScene, floor_scene
+from embodiments.go2_arx5.placo_wbc.config import PlacoWbcOptions
 from embodiments.go2_arx5.placo_wbc.controller import PlacoWbc
 
 
@@ -41,6 +42,20 @@ class RunLog:
 
 def ground_truth_odometry(scene: FloorScene, t: float) -> OdometryReading:
     return OdometryReading(stamp=t, T_task_base=scene.actuator.T_world_base(), valid=True)
+
+
+def converged_ik(T_target: np.ndarray, iterations: int = 300) -> tuple[FloorScene, PlacoWbc]:
+    """A fresh floor scene and a default-options controller whose IK alone (no physics) was
+    solved ``iterations`` times from the default stance towards ``T_target`` ``(4, 4)``
+    (world = task frame): the pose the robot would take for it, in ``controller.ik``."""
+    scene = floor_scene()
+    controller = PlacoWbc(PlacoWbcOptions(), embodiment=scene.embodiment)
+    controller.reset(scene.actuator.read_state(0.0))
+    controller.ik.set_tcp_target(T_target)
+    for _ in range(iterations):
+        controller.ik.set_base_reference(controller.gait.base_reference())
+        controller.ik.solve()
+    return scene, controller
 
 
 def run(

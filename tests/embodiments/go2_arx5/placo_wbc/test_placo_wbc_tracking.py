@@ -10,7 +10,7 @@ from core import geometry as geo
 from embodiments.go2_arx5.floor import floor_scene
 from embodiments.go2_arx5.placo_wbc.config import PlacoWbcOptions
 from embodiments.go2_arx5.placo_wbc.controller import PlacoWbc
-from embodiments.go2_arx5.placo_wbc.floor_run import run
+from embodiments.go2_arx5.placo_wbc.floor_run import converged_ik, run
 
 CONTROL_HZ = 50
 
@@ -182,13 +182,7 @@ def test_feedforward_and_velocity_targets_are_sent():
 
 def _ik_reach_error(T_target, iterations=300):
     """The IK alone, solved to convergence on the default stance: how far the TCP stays off."""
-    scene = floor_scene()
-    controller = PlacoWbc(PlacoWbcOptions(), embodiment=scene.embodiment)
-    controller.reset(scene.actuator.read_state(0.0))
-    controller.ik.set_tcp_target(T_target)
-    for _ in range(iterations):
-        controller.ik.set_base_reference(controller.gait.base_reference())
-        controller.ik.solve()
+    _, controller = converged_ik(T_target, iterations)
     return float(np.linalg.norm(controller.ik.frame("tcp")[:3, 3] - T_target[:3, 3]))
 
 
