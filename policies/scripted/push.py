@@ -53,8 +53,7 @@ MAX_AROUND_SPEED_M_S = 0.1
 MAX_LEAD_M = 0.2
 LOST_RAD = 0.8
 ARRIVED_M = 0.10  # the push ends with the bell this close to the goal's centre (goal radius 0.15 m) [m]
-RETREAT_M = 0.0  # after the push the hand backs off this far from the bell (none: it lifts straight up) [m]
-RETREAT_UP_M = 0.05  # and rises this much [m]
+RETREAT_UP_M = 0.05  # after the push the hand lifts this much, straight up [m]
 RELAX_S = 1.0  # the command goes back to the hand this slowly after a push [s]
 RELAX_MIN_M = 0.01  # a command closer than this to the hand needs no going back [m]
 #: a bell lost within this share of the goal radius is left where it is (retreat), not approached again
@@ -93,11 +92,11 @@ class PushBehaviour(Behaviour):
             self.set_phase(t, "push")
         if self.phase == "push":
             if remaining < ARRIVED_M:
-                return self._retreat(obs, u)
+                return self._retreat(obs)
             beta = around_angle(tip - c, u)
             if abs(beta) > LOST_RAD or np.linalg.norm(tip - c) > radius + 2 * STANDOFF_M:
                 if remaining < LOST_INSIDE_GOAL_SHARE * float(s["goal_radius"]):
-                    return self._retreat(obs, u)
+                    return self._retreat(obs)
                 return self._approach(obs, s, u)
             return self._push(obs, c, u, beta, remaining)
         if self.phase == "retreat" and t >= self.plan.end:
@@ -163,11 +162,10 @@ class PushBehaviour(Behaviour):
             plan.move_in(hand, RELAX_S)
         return plan
 
-    def _retreat(self, obs: Observation, u: np.ndarray) -> Plan:
+    def _retreat(self, obs: Observation) -> Plan:
         self.set_phase(obs.t, "retreat")
         plan = self._plan_letting_go(obs)
         T = plan.last.T.copy()
-        T[:2, 3] -= RETREAT_M * u
         T[2, 3] += RETREAT_UP_M
         self.move(plan, T).hold(0.5)
         self.plan = plan

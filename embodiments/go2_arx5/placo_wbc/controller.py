@@ -208,10 +208,11 @@ class PlacoWbc(Controller):
         T_feet = planar_frame(c, yaw)
         p = geo.transform_points(geo.invert_transform(T_feet), T_W_target[:3, 3])
         reach = self.gait.T_feet_base[:2, 3] + np.array([o.reach_x_m, 0.0])
-        bearing = float(np.arctan2(p[1] - self.gait.T_feet_base[1, 3], p[0] - self.gait.T_feet_base[0, 3]))
+        d = p[:2] - self.gait.T_feet_base[:2, 3]  # from the base to the target, feet frame
+        bearing = float(np.arctan2(d[1], d[0]))
         # standing, the body turns only for a large bearing; walking, it keeps facing a target that is
         # not right over it (else a yaw the feet slip into under a hand load is never turned back)
-        far = float(np.hypot(p[0] - self.gait.T_feet_base[0, 3], p[1] - self.gait.T_feet_base[1, 3])) > 0.5 * o.reach_x_m
+        far = float(np.hypot(d[0], d[1])) > 0.5 * o.reach_x_m
         deadband = o.walking_yaw_deadband_rad if self.gait.walking and far else o.step_trigger_yaw_rad
         goal_yaw = yaw + bearing if abs(bearing) > deadband else yaw
         goal_xy = T_W_target[:2, 3] - geo.yaw_rotation(goal_yaw)[:2, :2] @ reach
