@@ -26,46 +26,22 @@ import json
 import numpy as np
 from pydantic import ValidationError
 
-from embodiments.go2_arx5.floor import floor_scene
 from embodiments.go2_arx5.placo_wbc.config import PlacoWbcOptions
-from embodiments.go2_arx5.placo_wbc.controller import PlacoWbc
-from embodiments.go2_arx5.placo_wbc.floor_run import run
-from policies.scripted.poses import tcp_forward
-from policies.scripted.push import PUSH_HEIGHT_M, PUSH_PITCH_RAD
-
-REACH_S = 3.0  # the hand moves down to the push pose [s]
-SETTLE_S = 1.0  # then holds it before the target starts moving [s]
-PUSH_POSE = dict(x_m=0.45, z_m=PUSH_HEIGHT_M, pitch_rad=PUSH_PITCH_RAD)  # the scripted push's hand pose
+from embodiments.go2_arx5.placo_wbc.floor_run import push_walk
 
 
 def walk(options: PlacoWbcOptions, speed: float, distance: float, hand_force_n: float = 0.0) -> dict:
-    """One walk (module docstring); returns its figures."""
-    scene = floor_scene()
-    controller = PlacoWbc(options, embodiment=scene.embodiment)
-    T_start = scene.actuator.T_world_tcp()
-    T_push = tcp_forward(0.0, [PUSH_POSE["x_m"], 0.0, PUSH_POSE["z_m"]], PUSH_POSE["pitch_rad"])
-    t_move = REACH_S + SETTLE_S
-    moving_s = distance / speed
-
-    def target(t: float) -> np.ndarray:
-        T = T_push.copy()
-        if t < REACH_S:
-            T[:3, 3] = T_start[:3, 3] + (t / REACH_S) * (T_push[:3, 3] - T_start[:3, 3])
-        T[0, 3] += float(np.clip((t - t_move) * speed, 0.0, distance))
-        return T
-
-    x0 = scene.actuator.T_world_base()[0, 3]
-    log = run(scene, controller, target, t_move)
-    scene.data.xfrc_applied[scene.model.body("gripper").id, :3] = [-hand_force_n, 0.0, 0.0]  # kept by mj_step
-    log = run(scene, controller, target, moving_s + 2.0, log=log)
-    t = np.array(log.t)
-    errors = log.position_errors()[(t > t_move) & (t < t_move + moving_s)]
+    """One walk (module docstring, :func:`~embodiments.go2_arx5.placo_wbc.floor_run.push_walk`);
+    returns its figures."""
+    w = push_walk(options, speed, distance, hand_force_n)
+    t = np.array(w.log.t)
+    errors = w.log.position_errors()[(t > w.t_move) & (t < w.t_move + w.moving_s)]
     return {
         "mean_cm": 100.0 * float(errors.mean()),
         "p95_cm": 100.0 * float(np.percentile(errors, 95)),
-        "base_m": float(scene.actuator.T_world_base()[0, 3] - x0),
-        "steps": controller.gait.steps_taken,
-        "fell": controller.last_hold_reason.startswith("fallen"),
+        "base_m": float(w.scene.actuator.T_world_base()[0, 3] - w.base_x0),
+        "steps": w.controller.gait.steps_taken,
+        "fell": w.controller.last_hold_reason.startswith("fallen"),
     }
 
 

@@ -58,6 +58,50 @@ def converged_ik(T_target: np.ndarray, iterations: int = 300) -> tuple[FloorScen
     return scene, controller
 
 
+@dataclass
+class PushWalk:
+    """The outcome of :func:`push_walk`: the scene and controller as it ended, the log, and
+    the window ``[t_move, t_move + moving_s]`` [s] in which the target moved."""
+
+    scene: FloorScene
+    controller: PlacoWbc
+    log: RunLog
+    t_move: float
+    moving_s: float
+    base_x0: float  #: base x at the start [m]
+
+
+def push_walk(
+    options: PlacoWbcOptions, speed: float, distance: float, hand_force_n: float = 0.0,
+    reach_s: float = 3.0, settle_s: float = 1.0, after_s: float = 2.0,
+) -> PushWalk:  # fmt: skip
+    """The hand carried along the floor at the kettlebell push's pose: it moves down to the pose
+    (finger tips 2.5 cm up, 0.45 m ahead of the base, pointing down) over ``reach_s``, holds it
+    ``settle_s``, then the target moves ``distance`` [m] straight ahead (+x) at ``speed`` [m/s]
+    while a constant ``hand_force_n`` [N] pushes the gripper back (-x), as the bell does; the run
+    goes on ``after_s`` after the target stops."""
+    from policies.scripted.poses import tcp_forward
+    from policies.scripted.push import PUSH_HEIGHT_M, PUSH_PITCH_RAD
+
+    scene = floor_scene()
+    controller = PlacoWbc(options, embodiment=scene.embodiment)
+    T_start = scene.actuator.T_world_tcp()
+    T_push = tcp_forward(0.0, [0.45, 0.0, PUSH_HEIGHT_M], PUSH_PITCH_RAD)
+    t_move, moving_s = reach_s + settle_s, distance / speed
+
+    def target(t: float) -> np.ndarray:
+        T = T_push.copy()
+        T[:3, 3] = T_start[:3, 3] + min(t / reach_s, 1.0) * (T_push[:3, 3] - T_start[:3, 3])
+        T[0, 3] += float(np.clip((t - t_move) * speed, 0.0, distance))
+        return T
+
+    x0 = float(scene.actuator.T_world_base()[0, 3])
+    log = run(scene, controller, target, t_move)
+    scene.data.xfrc_applied[scene.model.body("gripper").id, :3] = [-hand_force_n, 0.0, 0.0]  # kept by mj_step
+    log = run(scene, controller, target, moving_s + after_s, log=log)
+    return PushWalk(scene, controller, log, t_move, moving_s, x0)
+
+
 def run(
     scene: FloorScene,
     controller: PlacoWbc,

@@ -10,7 +10,7 @@ from core import geometry as geo
 from embodiments.go2_arx5.floor import floor_scene
 from embodiments.go2_arx5.placo_wbc.config import PlacoWbcOptions
 from embodiments.go2_arx5.placo_wbc.controller import PlacoWbc
-from embodiments.go2_arx5.placo_wbc.floor_run import converged_ik, run
+from embodiments.go2_arx5.placo_wbc.floor_run import converged_ik, push_walk, run
 
 CONTROL_HZ = 50
 
@@ -201,28 +201,11 @@ def test_the_push_pose_is_in_reach_pointing_down_and_out_of_reach_level():
 def _yaw_after_a_loaded_trot(walking_yaw_deadband_rad, force_n=15.0, speed_m_s=0.1, distance_m=0.8):
     """Final base yaw [rad] after the hand, at the push's pose, is carried ``distance_m`` straight
     ahead (+x) while ``force_n`` [N] pushes the gripper back, as the kettlebell does."""
-    from policies.scripted.poses import tcp_forward
-    from policies.scripted.push import PUSH_HEIGHT_M, PUSH_PITCH_RAD
-
-    scene = floor_scene()
     options = PlacoWbcOptions(stepping=True, gait="trot", arm_integral_gain_1_s=3.0,
                               walking_yaw_deadband_rad=walking_yaw_deadband_rad)  # fmt: skip
-    controller = PlacoWbc(options, embodiment=scene.embodiment)
-    T_start = scene.actuator.T_world_tcp()
-    T_push = tcp_forward(0.0, [0.45, 0.0, PUSH_HEIGHT_M], PUSH_PITCH_RAD)
-    reach_s, move_at = 3.0, 4.0
-
-    def target(t):
-        T = T_push.copy()
-        T[:3, 3] = T_start[:3, 3] + min(t / reach_s, 1.0) * (T_push[:3, 3] - T_start[:3, 3])
-        T[0, 3] += float(np.clip((t - move_at) * speed_m_s, 0.0, distance_m))
-        return T
-
-    log = run(scene, controller, target, move_at)
-    scene.data.xfrc_applied[scene.model.body("gripper").id, :3] = [-force_n, 0.0, 0.0]
-    run(scene, controller, target, distance_m / speed_m_s + 1.0, log=log)
-    assert not controller.last_hold_reason.startswith("fallen"), controller.last_hold_reason
-    T = scene.actuator.T_world_base()
+    w = push_walk(options, speed_m_s, distance_m, force_n, after_s=1.0)
+    assert not w.controller.last_hold_reason.startswith("fallen"), w.controller.last_hold_reason
+    T = w.scene.actuator.T_world_base()
     return float(np.arctan2(T[1, 0], T[0, 0]))
 
 
