@@ -23,12 +23,16 @@ Phases:
   while the goal line is re-aimed each call. The line stops where the kettlebell would reach
   the goal. A command more than :data:`MAX_LEAD_M` ahead of the observed tip is pulled back
   (no wind-up when blocked). If ``|beta| > LOST_RAD`` or the tip is far from the bell:
-  ``approach`` again, unless the bell is already well inside the goal
+  ``approach`` again, unless the bell is already inside the goal
   (:data:`LOST_INSIDE_GOAL_SHARE` of its radius).
-* ``retreat``: the kettlebell within :data:`ARRIVED_M` of the goal: let go, lift the hand
-  straight up, ``done``. (Pushing on to 5 cm from the goal's centre and then backing off 15 cm
-  made a legged robot walk again after a success, and fall: on the Go2 12 of 100 pushes that had
-  reached the goal ended in a fall or a tipped bell, 6 with this end.)
+* ``retreat``: the kettlebell within :data:`ARRIVED_M` of the goal (or lost anywhere inside
+  it): let go where the hand is, draw it :data:`RETREAT_BACK_M` back from the bell, lift it
+  :data:`RETREAT_UP_M`, ``done``. (Pushing on to 5 cm from the goal and then backing off 15 cm
+  made a legged robot walk again after a success, and fall: on the Go2 12 of 100 pushes that
+  had reached the goal ended in a fall or a tipped bell, 6 with this end.)
+
+The first approach, from the start pose over a standing body, runs at
+:data:`FIRST_APPROACH_SPEEDUP` times the ordinary speed: it took a quarter of the 20 s episode.
 """
 
 from __future__ import annotations
@@ -57,7 +61,11 @@ RETREAT_UP_M = 0.05  # after the push the hand lifts this much, straight up [m]
 RELAX_S = 1.0  # the command goes back to the hand this slowly after a push [s]
 RELAX_MIN_M = 0.01  # a command closer than this to the hand needs no going back [m]
 #: a bell lost within this share of the goal radius is left where it is (retreat), not approached again
-LOST_INSIDE_GOAL_SHARE = 0.8
+LOST_INSIDE_GOAL_SHARE = 1.0
+#: the first approach, from the start pose with the hand high over a standing body, goes this much faster
+FIRST_APPROACH_SPEEDUP = 2.0
+RETREAT_BACK_M = 0.04  # the retreat first draws the hand this far back from the bell [m] ...
+RETREAT_BACK_S = 0.4  # ... in this time [s]
 
 
 def around_angle(r: np.ndarray, u: np.ndarray) -> float:
@@ -92,11 +100,11 @@ class PushBehaviour(Behaviour):
             self.set_phase(t, "push")
         if self.phase == "push":
             if remaining < ARRIVED_M:
-                return self._retreat(obs)
+                return self._retreat(obs, c)
             beta = around_angle(tip - c, u)
             if abs(beta) > LOST_RAD or np.linalg.norm(tip - c) > radius + 2 * STANDOFF_M:
                 if remaining < LOST_INSIDE_GOAL_SHARE * float(s["goal_radius"]):
-                    return self._retreat(obs)
+                    return self._retreat(obs, c)
                 return self._approach(obs, s, u)
             return self._push(obs, c, u, beta, remaining)
         if self.phase == "retreat" and t >= self.plan.end:
@@ -106,6 +114,7 @@ class PushBehaviour(Behaviour):
         return self.plan
 
     def _approach(self, obs: Observation, s: dict, u: np.ndarray) -> Plan:
+        slow = 1.0 / FIRST_APPROACH_SPEEDUP if self.phase == "start" else 1.0
         self.set_phase(obs.t, "approach")
         c = s["kettlebell_pose"][:3, 3]
         radius = float(s["kettlebell_radius"])
@@ -115,8 +124,8 @@ class PushBehaviour(Behaviour):
         plan = self._plan_letting_go(obs)
         here = plan.last.T[:3, 3]
         if here[2] < clear - 0.005:
-            self.move(plan, tcp_forward(yaw, [here[0], here[1], clear], PUSH_PITCH_RAD), CRADLE_WIDTH_M)
-        self.move(plan, tcp_forward(yaw, [start[0], start[1], clear], PUSH_PITCH_RAD), CRADLE_WIDTH_M)
+            self.move(plan, tcp_forward(yaw, [here[0], here[1], clear], PUSH_PITCH_RAD), CRADLE_WIDTH_M, slow=slow)
+        self.move(plan, tcp_forward(yaw, [start[0], start[1], clear], PUSH_PITCH_RAD), CRADLE_WIDTH_M, slow=slow)
         self.move(plan, tcp_forward(yaw, [start[0], start[1], PUSH_HEIGHT_M], PUSH_PITCH_RAD), CRADLE_WIDTH_M).hold(0.2)
         self.plan = plan
         return plan
@@ -162,9 +171,20 @@ class PushBehaviour(Behaviour):
             plan.move_in(hand, RELAX_S)
         return plan
 
-    def _retreat(self, obs: Observation) -> Plan:
+    def _retreat(self, obs: Observation, c: np.ndarray) -> Plan:
+        """Let go where the hand *is*: the command leaves its lead (up to :data:`MAX_LEAD_M` into
+        the bell) at once for the observed tip, draws back :data:`RETREAT_BACK_M` from the bell's
+        centre ``c`` (task xy) and rises :data:`RETREAT_UP_M`. (Relaxed back over :data:`RELAX_S`
+        from the lead, as before a re-approach, the command still drew the hand forward: once it
+        slid off the bell's side it ran on past it, and rising there hooked and tipped the bell.)"""
         self.set_phase(obs.t, "retreat")
-        plan = self._plan_letting_go(obs)
+        T0, w = self.commanded(obs)
+        T = T0.copy()
+        T[:3, 3] = obs.T_task_tcp[:3, 3]
+        plan = Plan(obs.t, T, w)
+        away = T[:2, 3] - c
+        away /= max(float(np.linalg.norm(away)), 1e-6)
+        plan.move_in(np.array([*(T[:2, 3] + RETREAT_BACK_M * away), T[2, 3]]), RETREAT_BACK_S)
         T = plan.last.T.copy()
         T[2, 3] += RETREAT_UP_M
         self.move(plan, T).hold(0.5)

@@ -17,7 +17,15 @@ from policies.scripted.cup import MAX_GRASP_SKEW_RAD, choose_grasp_yaw, plan_gra
 from policies.scripted.plan import Plan
 from policies.scripted.policy import BEHAVIOURS, ScriptedPolicy
 from policies.scripted.poses import tcp_down, tcp_forward
-from policies.scripted.push import PUSH_PITCH_RAD, RELAX_S, RETREAT_UP_M, PushBehaviour, around_angle
+from policies.scripted.push import (
+    PUSH_PITCH_RAD,
+    RELAX_S,
+    RETREAT_BACK_M,
+    RETREAT_BACK_S,
+    RETREAT_UP_M,
+    PushBehaviour,
+    around_angle,
+)
 from policies.scripted.toss import GRAVITY_M_S2, release_speed
 
 
@@ -171,8 +179,8 @@ def test_after_a_push_the_command_goes_back_to_the_hand_gently():
 
 @pytest.mark.parametrize(
     ("bell_x", "phase"),
-    # lost 6 or 11 cm from the goal (radius 15 cm): done; lost half way: start over
-    [(0.94, "retreat"), (0.89, "retreat"), (0.5, "approach")],
+    # lost 6, 11 or 14 cm from the goal (radius 15 cm): done; lost half way: start over
+    [(0.94, "retreat"), (0.89, "retreat"), (0.86, "retreat"), (0.5, "approach")],
 )
 def test_a_push_that_loses_the_bell_inside_the_goal_retreats_instead_of_starting_over(bell_x, phase):
     behaviour = PushBehaviour(ScriptedOptions())
@@ -183,17 +191,25 @@ def test_a_push_that_loses_the_bell_inside_the_goal_retreats_instead_of_starting
     assert behaviour.phase == phase
 
 
-def test_a_push_ends_10_cm_from_the_goal_by_lifting_the_hand_straight_up():
-    """Bell within ARRIVED_M (10 cm) of the goal's centre: the push ends. The hand lets go and
-    rises RETREAT_UP_M where it is; backing off made a legged robot walk again after a success."""
+def test_a_push_ends_10_cm_from_the_goal_by_letting_go_where_the_hand_is_and_lifting_it():
+    """Bell within ARRIVED_M (10 cm) of the goal's centre: the push ends. The command leaves its
+    lead into the bell for the observed hand at once, draws it RETREAT_BACK_M back from the
+    bell's centre and lifts it RETREAT_UP_M (a lead relaxed slowly drew the hand on past the bell)."""
     behaviour = PushBehaviour(ScriptedOptions())
     behaviour.update(_push_observation(0.0, (-0.3, 0.0), (0.0, 0.0)))
     behaviour.set_phase(1.0, "push")
     behaviour.update(_push_observation(1.0, (0.735, 0.0), (0.8, 0.0)))  # 20 cm to go: pushing
     assert behaviour.phase == "push"
-    obs = _push_observation(2.0, (0.845, 0.0), (0.91, 0.0))  # 9 cm to go
+    lead = behaviour.commanded(_push_observation(2.0, (0.845, 0.0), (0.91, 0.0)))[0][:3, 3]
+    assert lead[0] > 0.845 + 0.01  # the command leads the hand into the bell
+    obs = _push_observation(2.0, (0.845, 0.03), (0.91, 0.0))  # 9 cm to go, the tip 3 cm to the left
     plan = behaviour.update(obs)
     assert behaviour.phase == "retreat"
+    tip = obs.T_task_tcp[:3, 3]
+    np.testing.assert_allclose(plan.pose_at(2.0)[0][:3, 3], tip, atol=1e-9)
+    away = (tip[:2] - np.array([0.91, 0.0])) / np.linalg.norm(tip[:2] - np.array([0.91, 0.0]))
+    np.testing.assert_allclose(plan.pose_at(2.0 + RETREAT_BACK_S)[0][:3, 3], [*(tip[:2] + RETREAT_BACK_M * away), tip[2]],
+                               atol=1e-9)  # fmt: skip
     end = plan.pose_at(plan.end)[0][:3, 3]
-    np.testing.assert_allclose(end[:2], obs.T_task_tcp[:2, 3], atol=1e-9)
-    assert end[2] == pytest.approx(obs.T_task_tcp[2, 3] + RETREAT_UP_M)
+    np.testing.assert_allclose(end[:2], tip[:2] + RETREAT_BACK_M * away, atol=1e-9)
+    assert end[2] == pytest.approx(tip[2] + RETREAT_UP_M)
