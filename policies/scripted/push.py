@@ -2,7 +2,8 @@
 
 Reads ``kettlebell_pose``, ``goal_position``, ``kettlebell_radius``, ``kettlebell_height``,
 ``goal_radius`` (task frame, see :mod:`tasks.kettlebell_push.task`). The gripper points
-straight down (:data:`PUSH_PITCH_RAD`), finger tips at :data:`PUSH_HEIGHT_M`, open to
+straight down (:data:`PUSH_PITCH_RAD`; 6 deg less with the handle along the push, see
+:func:`push_pitch`), finger tips at :data:`PUSH_HEIGHT_M`, open to
 :data:`CRADLE_WIDTH_M` across the push direction ``u`` (from the kettlebell to the goal): the
 vertical fingers touch the round bell at its equator, so the push is horizontal wherever the
 hand is in height, and the bell sits between the two fingers, which keeps it from sliding off
@@ -49,6 +50,11 @@ CRADLE_WIDTH_M = 0.08
 PUSH_HEIGHT_M = 0.025  # TCP (finger tip) height above the floor; the 8 cm fingers span the bell's equator
 #: the gripper points this much down from level [rad]: straight down
 PUSH_PITCH_RAD = np.radians(90.0)
+#: with the handle within this angle of the push line [rad] ...
+HANDLE_IN_LINE_RAD = np.radians(20.0)
+#: ... the gripper points this much down instead [rad]: the palm, 8-14 cm above the tips, leans
+#: back 1.2 cm, off the near handle post (which it met at the first contact and tipped the bell)
+HANDLE_IN_LINE_PITCH_RAD = np.radians(84.0)
 CLEAR_HEIGHT_M = 0.06  # above the kettlebell's top while moving over it
 STANDOFF_M = 0.1  # finger tips this far behind the bell surface before a push
 PUSH_SPEED_M_S = 0.2
@@ -66,6 +72,15 @@ LOST_INSIDE_GOAL_SHARE = 1.0
 FIRST_APPROACH_SPEEDUP = 2.0
 RETREAT_BACK_M = 0.04  # the retreat first draws the hand this far back from the bell [m] ...
 RETREAT_BACK_S = 0.4  # ... in this time [s]
+
+
+def push_pitch(T_task_kettlebell: np.ndarray, yaw: float) -> float:
+    """The gripper's pitch [rad] for a push along ``yaw`` [rad]: :data:`HANDLE_IN_LINE_PITCH_RAD`
+    when the handle (the kettlebell's x axis, either end) is within :data:`HANDLE_IN_LINE_RAD` of
+    that line, else :data:`PUSH_PITCH_RAD`."""
+    handle = float(np.arctan2(T_task_kettlebell[1, 0], T_task_kettlebell[0, 0]))
+    off = abs((handle - yaw + np.pi / 2) % np.pi - np.pi / 2)
+    return HANDLE_IN_LINE_PITCH_RAD if off < HANDLE_IN_LINE_RAD else PUSH_PITCH_RAD
 
 
 def around_angle(r: np.ndarray, u: np.ndarray) -> float:
@@ -106,7 +121,7 @@ class PushBehaviour(Behaviour):
                 if remaining < LOST_INSIDE_GOAL_SHARE * float(s["goal_radius"]):
                     return self._retreat(obs, c)
                 return self._approach(obs, s, u)
-            return self._push(obs, c, u, beta, remaining)
+            return self._push(obs, s["kettlebell_pose"], u, beta, remaining)
         if self.phase == "retreat" and t >= self.plan.end:
             self.set_phase(t, "done")
         if self.phase == "done":  # hold where the retreat ended
@@ -121,16 +136,18 @@ class PushBehaviour(Behaviour):
         yaw = float(np.arctan2(u[1], u[0]))
         clear = c[2] + float(s["kettlebell_height"]) + CLEAR_HEIGHT_M
         start = c[:2] - (radius + STANDOFF_M) * u
+        pitch = push_pitch(s["kettlebell_pose"], yaw)
         plan = self._plan_letting_go(obs)
         here = plan.last.T[:3, 3]
         if here[2] < clear - 0.005:
-            self.move(plan, tcp_forward(yaw, [here[0], here[1], clear], PUSH_PITCH_RAD), CRADLE_WIDTH_M, slow=slow)
-        self.move(plan, tcp_forward(yaw, [start[0], start[1], clear], PUSH_PITCH_RAD), CRADLE_WIDTH_M, slow=slow)
-        self.move(plan, tcp_forward(yaw, [start[0], start[1], PUSH_HEIGHT_M], PUSH_PITCH_RAD), CRADLE_WIDTH_M).hold(0.2)
+            self.move(plan, tcp_forward(yaw, [here[0], here[1], clear], pitch), CRADLE_WIDTH_M, slow=slow)
+        self.move(plan, tcp_forward(yaw, [start[0], start[1], clear], pitch), CRADLE_WIDTH_M, slow=slow)
+        self.move(plan, tcp_forward(yaw, [start[0], start[1], PUSH_HEIGHT_M], pitch), CRADLE_WIDTH_M).hold(0.2)
         self.plan = plan
         return plan
 
-    def _push(self, obs: Observation, c: np.ndarray, u: np.ndarray, beta: float, remaining: float) -> Plan:
+    def _push(self, obs: Observation, T_bell: np.ndarray, u: np.ndarray, beta: float, remaining: float) -> Plan:
+        c = T_bell[:2, 3]
         T0, _ = self.commanded(obs)
         p0 = T0[:3, 3].copy()
         tip = obs.T_task_tcp[:3, 3]
@@ -149,7 +166,7 @@ class PushBehaviour(Behaviour):
         # (on a compliant arm the lead is the hand's give, not distance the bell will move)
         travel = remaining
         yaw = float(np.arctan2(to_centre[1], to_centre[0]))
-        plan = Plan(obs.t, tcp_forward(yaw, p0, PUSH_PITCH_RAD), CRADLE_WIDTH_M, v0=v)
+        plan = Plan(obs.t, tcp_forward(yaw, p0, push_pitch(T_bell, yaw)), CRADLE_WIDTH_M, v0=v)
         horizon = self.horizon_steps * self.step_dt_s
         speed = float(np.linalg.norm(v))
         if travel < speed * horizon:

@@ -18,6 +18,7 @@ from policies.scripted.plan import Plan
 from policies.scripted.policy import BEHAVIOURS, ScriptedPolicy
 from policies.scripted.poses import tcp_down, tcp_forward
 from policies.scripted.push import (
+    HANDLE_IN_LINE_PITCH_RAD,
     PUSH_PITCH_RAD,
     RELAX_S,
     RETREAT_BACK_M,
@@ -25,6 +26,7 @@ from policies.scripted.push import (
     RETREAT_UP_M,
     PushBehaviour,
     around_angle,
+    push_pitch,
 )
 from policies.scripted.toss import GRAVITY_M_S2, release_speed
 
@@ -213,3 +215,22 @@ def test_a_push_ends_10_cm_from_the_goal_by_letting_go_where_the_hand_is_and_lif
     end = plan.pose_at(plan.end)[0][:3, 3]
     np.testing.assert_allclose(end[:2], tip[:2] + RETREAT_BACK_M * away, atol=1e-9)
     assert end[2] == pytest.approx(tip[2] + RETREAT_UP_M)
+
+
+@pytest.mark.parametrize(
+    ("handle_deg", "push_deg", "pitch"),
+    # either end of the handle within 20 deg of the push line: the palm leans back off its post
+    [(0.0, 0.0, HANDLE_IN_LINE_PITCH_RAD), (170.0, -5.0, HANDLE_IN_LINE_PITCH_RAD), (15.0, 0.0, HANDLE_IN_LINE_PITCH_RAD),
+     (-25.0, 0.0, PUSH_PITCH_RAD), (90.0, 0.0, PUSH_PITCH_RAD), (60.0, 100.0, PUSH_PITCH_RAD)],
+)
+def test_the_push_leans_the_palm_back_when_the_handle_lies_along_the_push(handle_deg, push_deg, pitch):
+    T_bell = geo.make_transform(geo.yaw_rotation(np.radians(handle_deg)), np.zeros(3))
+    assert push_pitch(T_bell, np.radians(push_deg)) == pitch
+    assert HANDLE_IN_LINE_PITCH_RAD < PUSH_PITCH_RAD  # tips forward: the palm 8-14 cm up goes back
+
+
+def test_the_approach_to_a_bell_with_its_handle_along_the_push_comes_down_leaning_back():
+    behaviour = PushBehaviour(ScriptedOptions())
+    plan = behaviour.update(_push_observation(0.0, (-0.3, 0.0), (0.0, 0.0)))  # handle along x, goal along x
+    T_end = plan.pose_at(plan.end)[0]
+    np.testing.assert_allclose(T_end, tcp_forward(0.0, T_end[:3, 3], HANDLE_IN_LINE_PITCH_RAD), atol=1e-9)
