@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from core import geometry as geo
 from core.values import Observation
 from policies.scripted.behaviour import Behaviour
 from policies.scripted.plan import Plan
@@ -79,7 +80,7 @@ def push_pitch(T_task_kettlebell: np.ndarray, yaw: float) -> float:
     when the handle (the kettlebell's x axis, either end) is within :data:`HANDLE_IN_LINE_RAD` of
     that line, else :data:`PUSH_PITCH_RAD`."""
     handle = float(np.arctan2(T_task_kettlebell[1, 0], T_task_kettlebell[0, 0]))
-    off = abs((handle - yaw + np.pi / 2) % np.pi - np.pi / 2)
+    off = abs(geo.wrap_angle(2.0 * (handle - yaw))) / 2.0  # between two lines: either end of the handle
     return HANDLE_IN_LINE_PITCH_RAD if off < HANDLE_IN_LINE_RAD else PUSH_PITCH_RAD
 
 
