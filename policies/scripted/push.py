@@ -25,12 +25,15 @@ Phases:
   the goal. A command more than :data:`MAX_LEAD_M` ahead of the observed tip is pulled back
   (no wind-up when blocked). If ``|beta| > LOST_RAD`` or the tip is far from the bell:
   ``approach`` again, unless the bell is already inside the goal
-  (:data:`LOST_INSIDE_GOAL_SHARE` of its radius).
+  (:data:`LOST_INSIDE_GOAL_SHARE` of its radius). Within :data:`FINISH_M` of the goal, a bell
+  whose push line passes the goal's centre within :data:`FINISH_MISS_M` is pushed straight on,
+  no longer steered (:func:`finishing_line`).
 * ``retreat``: the kettlebell within :data:`ARRIVED_M` of the goal (or lost anywhere inside
-  it): let go where the hand is, draw it :data:`RETREAT_BACK_M` back from the bell, lift it
-  :data:`RETREAT_UP_M`, ``done``. (Pushing on to 5 cm from the goal and then backing off 15 cm
-  made a legged robot walk again after a success, and fall: on the Go2 12 of 100 pushes that
-  had reached the goal ended in a fall or a tipped bell, 6 with this end.)
+  it): let go of the hand where it is, over :data:`RELAX_S`, draw it :data:`RETREAT_BACK_M`
+  back from the bell, lift it :data:`RETREAT_UP_M`, ``done``. (Pushing on to 5 cm from the
+  goal and then backing off 15 cm made a legged robot walk again after a success, and fall: on
+  the Go2 12 of 100 pushes that had reached the goal ended in a fall or a tipped bell, 6 with
+  this end.)
 
 The first approach, from the start pose over a standing body, runs at
 :data:`FIRST_APPROACH_SPEEDUP` times the ordinary speed: it took a quarter of the 20 s episode.
@@ -73,6 +76,10 @@ LOST_INSIDE_GOAL_SHARE = 1.0
 FIRST_APPROACH_SPEEDUP = 2.0
 RETREAT_BACK_M = 0.04  # the retreat first draws the hand this far back from the bell [m] ...
 RETREAT_BACK_S = 0.4  # ... in this time [s]
+#: within this distance of the goal's centre [m] ...
+FINISH_M = 0.35
+#: ... a bell that, pushed straight on, passes the goal's centre this close [m] is no longer steered
+FINISH_MISS_M = 0.08
 
 
 def push_pitch(T_task_kettlebell: np.ndarray, yaw: float) -> float:
@@ -89,6 +96,26 @@ def around_angle(r: np.ndarray, u: np.ndarray) -> float:
     centre, xy) from the push point straight behind it, direction ``-u``."""
     back = -u
     return float(np.arctan2(back[0] * r[1] - back[1] * r[0], float(np.dot(back, r))))
+
+
+def finishing_line(r: np.ndarray, to_goal: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """Near the goal, the straight push that needs no more steering, or None.
+
+    ``r`` the tip's offset from the kettlebell's centre, ``to_goal`` from the centre to the
+    goal's (task xy, m). Pushed through its centre, the bell moves along ``-r``; when the goal
+    is within :data:`FINISH_M` and that line passes its centre within :data:`FINISH_MISS_M`, the
+    result is ``(direction, along)``: the unit push direction and the distance [m] to the
+    line's closest point to the goal centre. (Aimed at the centre to the end, the push's line
+    turns fast as the bell nears it: 11 cm off the line 24 cm out is 27 deg, and swinging
+    the hand round that far slid it off the bell's side, the push lost 20 cm from the goal.)"""
+    if float(np.linalg.norm(to_goal)) >= FINISH_M:
+        return None
+    direction = -r / max(float(np.linalg.norm(r)), 1e-6)
+    along = float(np.dot(to_goal, direction))
+    miss = abs(float(direction[0] * to_goal[1] - direction[1] * to_goal[0]))
+    if along <= 0.0 or miss > FINISH_MISS_M:
+        return None
+    return direction, along
 
 
 class PushBehaviour(Behaviour):
@@ -115,12 +142,17 @@ class PushBehaviour(Behaviour):
         if self.phase == "approach" and t >= self.plan.end:
             self.set_phase(t, "push")
         if self.phase == "push":
-            if remaining < ARRIVED_M:
-                return self._retreat(obs, c)
+            to_go = remaining  # the bell's distance to the goal's centre [m]
+            straight = finishing_line(tip - c, to_goal)
+            if straight is not None:  # near the goal: push on along the line it is on
+                u, remaining = straight
             beta = around_angle(tip - c, u)
-            if abs(beta) > LOST_RAD or np.linalg.norm(tip - c) > radius + 2 * STANDOFF_M:
-                if remaining < LOST_INSIDE_GOAL_SHARE * float(s["goal_radius"]):
-                    return self._retreat(obs, c)
+            lost = abs(beta) > LOST_RAD or np.linalg.norm(tip - c) > radius + 2 * STANDOFF_M
+            if lost and to_go < LOST_INSIDE_GOAL_SHARE * float(s["goal_radius"]):
+                return self._retreat(obs, c, pressing=False)
+            if to_go < ARRIVED_M:
+                return self._retreat(obs, c, pressing=True)
+            if lost:
                 return self._approach(obs, s, u)
             return self._push(obs, s["kettlebell_pose"], u, beta, remaining)
         if self.phase == "retreat" and t >= self.plan.end:
@@ -189,17 +221,22 @@ class PushBehaviour(Behaviour):
             plan.move_in(hand, RELAX_S)
         return plan
 
-    def _retreat(self, obs: Observation, c: np.ndarray) -> Plan:
-        """Let go where the hand *is*: the command leaves its lead (up to :data:`MAX_LEAD_M` into
-        the bell) at once for the observed tip, draws back :data:`RETREAT_BACK_M` from the bell's
-        centre ``c`` (task xy) and rises :data:`RETREAT_UP_M`. (Relaxed back over :data:`RELAX_S`
-        from the lead, as before a re-approach, the command still drew the hand forward: once it
-        slid off the bell's side it ran on past it, and rising there hooked and tipped the bell.)"""
+    def _retreat(self, obs: Observation, c: np.ndarray, pressing: bool) -> Plan:
+        """Let go of the hand where it *is*, then draw it back :data:`RETREAT_BACK_M` from the
+        bell's centre ``c`` (task xy) and raise it :data:`RETREAT_UP_M`. A hand still
+        ``pressing`` on the bell is let go gently (:meth:`_plan_letting_go`: the command comes
+        back from its lead into the bell to the observed tip over :data:`RELAX_S`, so the push's
+        force fades; let go at once, the body that had leaned into the push lurched, and
+        trotting it fell: on the Go2, seeds 0-99, 9 falls with the bell in the goal, 4 now). A hand
+        that slid off the bell is let go at once (relaxed from the lead, the command drew it on
+        past the bell, and rising there it hooked and tipped the bell)."""
         self.set_phase(obs.t, "retreat")
-        T0, w = self.commanded(obs)
-        T = T0.copy()
-        T[:3, 3] = obs.T_task_tcp[:3, 3]
-        plan = Plan(obs.t, T, w)
+        if pressing:
+            plan = self._plan_letting_go(obs)
+        else:
+            T, w = self.commanded(obs)
+            plan = Plan(obs.t, geo.make_transform(T[:3, :3], obs.T_task_tcp[:3, 3]), w)
+        T = plan.last.T
         away = T[:2, 3] - c
         away /= max(float(np.linalg.norm(away)), 1e-6)
         plan.move_in(np.array([*(T[:2, 3] + RETREAT_BACK_M * away), T[2, 3]]), RETREAT_BACK_S)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from core import geometry as geo
@@ -18,6 +18,8 @@ from policies.scripted.plan import Plan
 from policies.scripted.policy import BEHAVIOURS, ScriptedPolicy
 from policies.scripted.poses import tcp_down, tcp_forward
 from policies.scripted.push import (
+    FINISH_M,
+    FINISH_MISS_M,
     HANDLE_IN_LINE_PITCH_RAD,
     PUSH_PITCH_RAD,
     RELAX_S,
@@ -26,6 +28,7 @@ from policies.scripted.push import (
     RETREAT_UP_M,
     PushBehaviour,
     around_angle,
+    finishing_line,
     push_pitch,
 )
 from policies.scripted.toss import GRAVITY_M_S2, release_speed
@@ -189,14 +192,20 @@ def test_a_push_that_loses_the_bell_inside_the_goal_retreats_instead_of_starting
     behaviour.update(_push_observation(0.0, (-0.3, 0.0), (0.0, 0.0)))
     assert behaviour.phase == "approach"
     behaviour.set_phase(1.0, "push")
-    behaviour.update(_push_observation(1.0, (bell_x, 0.1), (bell_x, 0.0)))  # the tip beside the bell: lost
+    # the command leads the hand by 10 cm, the tip beside the bell: lost
+    behaviour.plan = Plan(0.5, tcp_forward(0.0, [bell_x + 0.1, 0.1, 0.025], PUSH_PITCH_RAD), 0.08).hold(5.0)
+    obs = _push_observation(1.0, (bell_x, 0.1), (bell_x, 0.0))
+    plan = behaviour.update(obs)
     assert behaviour.phase == phase
+    if phase == "retreat":  # slid off the bell, the hand presses on nothing: let go of it at once
+        np.testing.assert_allclose(plan.pose_at(1.0)[0][:3, 3], obs.T_task_tcp[:3, 3], atol=1e-9)
 
 
 def test_a_push_ends_10_cm_from_the_goal_by_letting_go_where_the_hand_is_and_lifting_it():
     """Bell within ARRIVED_M (10 cm) of the goal's centre: the push ends. The command leaves its
-    lead into the bell for the observed hand at once, draws it RETREAT_BACK_M back from the
-    bell's centre and lifts it RETREAT_UP_M (a lead relaxed slowly drew the hand on past the bell)."""
+    lead into the bell for the hand as observed then, over RELAX_S (the push's force
+    fades: a body leaning into it is not thrown), draws it RETREAT_BACK_M back from the bell's
+    centre and lifts it RETREAT_UP_M."""
     behaviour = PushBehaviour(ScriptedOptions())
     behaviour.update(_push_observation(0.0, (-0.3, 0.0), (0.0, 0.0)))
     behaviour.set_phase(1.0, "push")
@@ -208,13 +217,53 @@ def test_a_push_ends_10_cm_from_the_goal_by_letting_go_where_the_hand_is_and_lif
     plan = behaviour.update(obs)
     assert behaviour.phase == "retreat"
     tip = obs.T_task_tcp[:3, 3]
-    np.testing.assert_allclose(plan.pose_at(2.0)[0][:3, 3], tip, atol=1e-9)
+    np.testing.assert_allclose(plan.pose_at(2.0)[0][:3, 3], lead, atol=1e-9)  # no jump: the force fades
+    np.testing.assert_allclose(plan.pose_at(2.0 + RELAX_S)[0][:3, 3], tip, atol=1e-9)
+    half = plan.pose_at(2.0 + RELAX_S / 2)[0][:3, 3]
+    assert tip[0] < half[0] < lead[0]  # between the lead and the hand, never beyond the lead
     away = (tip[:2] - np.array([0.91, 0.0])) / np.linalg.norm(tip[:2] - np.array([0.91, 0.0]))
-    np.testing.assert_allclose(plan.pose_at(2.0 + RETREAT_BACK_S)[0][:3, 3], [*(tip[:2] + RETREAT_BACK_M * away), tip[2]],
-                               atol=1e-9)  # fmt: skip
+    back = plan.pose_at(2.0 + RELAX_S + RETREAT_BACK_S)[0][:3, 3]
+    np.testing.assert_allclose(back, [*(tip[:2] + RETREAT_BACK_M * away), tip[2]], atol=1e-9)
     end = plan.pose_at(plan.end)[0][:3, 3]
     np.testing.assert_allclose(end[:2], tip[:2] + RETREAT_BACK_M * away, atol=1e-9)
     assert end[2] == pytest.approx(tip[2] + RETREAT_UP_M)
+
+
+@given(st.floats(-np.pi, np.pi), st.floats(-0.2, 0.5), st.floats(-0.2, 0.2), st.floats(0.06, 0.15))
+def test_the_finishing_line_passes_the_goal_within_its_miss(heading, goal_along, goal_across, tip_distance):
+    """Wherever the tip is behind the bell, a finishing line exists exactly when the goal is
+    within FINISH_M and ahead, and the straight push through the bell's centre passes it within
+    FINISH_MISS_M; ``along`` then ends the line at its closest point to the goal."""
+    assume(abs(goal_along) > 1e-6 and abs(abs(goal_across) - FINISH_MISS_M) > 1e-6)  # not on a boundary
+    d = np.array([np.cos(heading), np.sin(heading)])  # the push: from the tip through the centre
+    n = np.array([-d[1], d[0]])
+    r = -tip_distance * d
+    to_goal = goal_along * d + goal_across * n
+    line = finishing_line(r, to_goal)
+    near = np.linalg.norm(to_goal) < FINISH_M and goal_along > 0.0 and abs(goal_across) <= FINISH_MISS_M
+    assert (line is not None) == near
+    if line is not None:
+        direction, along = line
+        np.testing.assert_allclose(direction, d, atol=1e-9)
+        assert np.linalg.norm(to_goal - along * direction) == pytest.approx(abs(goal_across), abs=1e-9)
+
+
+@pytest.mark.parametrize(("bell_y", "steered"), [(0.06, False), (0.12, True)])
+def test_near_the_goal_a_bell_on_a_line_through_it_is_pushed_straight_on(bell_y, steered):
+    """25 cm short of the goal and 6 cm off its centre, the push goes on straight along the line
+    the bell is on (aiming at the centre would swing the hand 14 deg round the bell); 12 cm off,
+    it would miss the goal's middle, and the push still steers."""
+    behaviour = PushBehaviour(ScriptedOptions())
+    behaviour.update(_push_observation(0.0, (-0.3, 0.0), (0.0, 0.0)))
+    behaviour.set_phase(1.0, "push")
+    plan = behaviour.update(_push_observation(1.0, (0.68, bell_y), (0.75, bell_y)))  # tip right behind, along +x
+    assert behaviour.phase == "push"
+    sideways = plan.pose_at(1.5)[0][1, 3] - plan.pose_at(1.0)[0][1, 3]
+    assert (abs(sideways) > 0.01) == steered
+    if not steered:
+        assert sideways == pytest.approx(0.0, abs=1e-9)
+        # the line ends where the bell, 7 cm ahead of the tip, is closest to the goal's centre
+        assert plan.pose_at(plan.end)[0][0, 3] == pytest.approx(0.68 + 0.25)
 
 
 @pytest.mark.parametrize(
