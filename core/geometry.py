@@ -304,6 +304,13 @@ def quat_angle(q_a: np.ndarray, q_b: np.ndarray) -> np.ndarray:
     return 2.0 * np.arctan2(np.linalg.norm(r[..., 1:], axis=-1), np.abs(r[..., 0]))
 
 
+def unit_vector(v: np.ndarray, min_norm: float = 1e-6) -> np.ndarray:
+    """``v`` ``(..., n)`` scaled to length 1 along its last axis; a vector shorter than
+    ``min_norm`` is divided by ``min_norm`` instead (it stays short, and finite)."""
+    v = np.asarray(v, dtype=np.float64)
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), min_norm)
+
+
 def wrap_angle(angle: float) -> float:
     """``angle`` [rad] wrapped into ``[-pi, pi)``."""
     return float((angle + np.pi) % (2.0 * np.pi) - np.pi)

@@ -110,7 +110,7 @@ def finishing_line(r: np.ndarray, to_goal: np.ndarray) -> tuple[np.ndarray, floa
     the hand round that far slid it off the bell's side, the push lost 20 cm from the goal.)"""
     if float(np.linalg.norm(to_goal)) >= FINISH_M:
         return None
-    direction = -r / max(float(np.linalg.norm(r)), 1e-6)
+    direction = geo.unit_vector(-r)
     along = float(np.dot(to_goal, direction))
     miss = abs(float(direction[0] * to_goal[1] - direction[1] * to_goal[0]))
     if along <= 0.0 or miss > FINISH_MISS_M:
@@ -133,7 +133,7 @@ class PushBehaviour(Behaviour):
         radius = float(s["kettlebell_radius"])
         to_goal = g - c
         remaining = float(np.linalg.norm(to_goal))
-        u = to_goal / max(remaining, 1e-6)
+        u = geo.unit_vector(to_goal)
         tip = obs.T_task_tcp[:2, 3]
         t = obs.t
         if self.phase == "start":
@@ -185,7 +185,7 @@ class PushBehaviour(Behaviour):
         p0 = T0[:3, 3].copy()
         tip = obs.T_task_tcp[:3, 3]
         r = tip[:2] - c
-        to_centre = -r / max(float(np.linalg.norm(r)), 1e-6)
+        to_centre = geo.unit_vector(-r)
         ccw = np.array([to_centre[1], -to_centre[0]])  # counter-clockwise tangent at the tip (z x r / |r|)
         lead = float(np.dot(p0[:2] - tip[:2], to_centre))
         if lead > MAX_LEAD_M:
@@ -237,8 +237,7 @@ class PushBehaviour(Behaviour):
             T, w = self.commanded(obs)
             plan = Plan(obs.t, geo.make_transform(T[:3, :3], obs.T_task_tcp[:3, 3]), w)
         T = plan.last.T
-        away = T[:2, 3] - c
-        away /= max(float(np.linalg.norm(away)), 1e-6)
+        away = geo.unit_vector(T[:2, 3] - c)
         plan.move_in(np.array([*(T[:2, 3] + RETREAT_BACK_M * away), T[2, 3]]), RETREAT_BACK_S)
         T = plan.last.T.copy()
         T[2, 3] += RETREAT_UP_M

@@ -531,6 +531,20 @@ def test_zero_quaternion_raises_geometry_error():
         geo.quat_normalize([[1.0, 0, 0, 0], [0.0, 0, 0, 0]])
 
 
+@given(st.lists(st.floats(-10.0, 10.0), min_size=2, max_size=3).filter(lambda v: np.linalg.norm(v) > 1e-3))
+def test_unit_vector_has_length_one_and_keeps_the_direction(v):
+    v = np.asarray(v)
+    u = geo.unit_vector(v)
+    assert np.linalg.norm(u) == pytest.approx(1.0)
+    np.testing.assert_allclose(u * np.linalg.norm(v), v, atol=1e-9)
+
+
+def test_unit_vector_of_a_tiny_vector_stays_finite_and_short():
+    np.testing.assert_array_equal(geo.unit_vector(np.zeros(2)), np.zeros(2))
+    np.testing.assert_allclose(geo.unit_vector(np.array([1e-9, 0.0])), [1e-3, 0.0])
+    np.testing.assert_allclose(geo.unit_vector(np.array([[3.0, 4.0], [0.0, 2.0]])), [[0.6, 0.8], [0.0, 1.0]])
+
+
 @given(st.floats(-50.0, 50.0))
 def test_wrap_angle(a):
     w = geo.wrap_angle(a)
