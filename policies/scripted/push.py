@@ -23,8 +23,9 @@ Phases:
   round the bell at ``-AROUND_GAIN beta r`` (tangentially): it slides back behind the centre
   while the goal line is re-aimed each call. The line stops where the kettlebell would reach
   the goal. A command more than :data:`MAX_LEAD_M` ahead of the observed tip is pulled back
-  (no wind-up when blocked). If ``|beta| > LOST_RAD`` or the tip is far from the bell:
-  ``approach`` again, unless the bell is already inside the goal
+  (no wind-up when blocked). If ``|beta| > LOST_RAD`` or the tip is far from the bell (the
+  hand slid off it): let go of the hand at once and ``approach`` again, unless the bell is
+  already inside the goal
   (:data:`LOST_INSIDE_GOAL_SHARE` of its radius). Within :data:`FINISH_M` of the goal, a bell
   whose push line passes the goal's centre within :data:`FINISH_MISS_M` is pushed straight on,
   no longer steered (:func:`finishing_line`).
@@ -170,7 +171,7 @@ class PushBehaviour(Behaviour):
         clear = c[2] + float(s["kettlebell_height"]) + CLEAR_HEIGHT_M
         start = c[:2] - (radius + STANDOFF_M) * u
         pitch = push_pitch(s["kettlebell_pose"], yaw)
-        plan = self._plan_letting_go(obs)
+        plan = self._plan_from_hand(obs)  # the first approach, or a bell lost: nothing is pressed
         here = plan.last.T[:3, 3]
         if here[2] < clear - 0.005:
             self.move(plan, tcp_forward(yaw, [here[0], here[1], clear], pitch), CRADLE_WIDTH_M, slow=slow)
@@ -210,6 +211,12 @@ class PushBehaviour(Behaviour):
         self.plan = plan
         return plan
 
+    def _plan_from_hand(self, obs: Observation) -> Plan:
+        """A plan that lets go at once: it starts at the observed tip, with the commanded
+        orientation and width (for a hand that slid off the bell and presses on nothing)."""
+        T, w = self.commanded(obs)
+        return Plan(obs.t, geo.make_transform(T[:3, :3], obs.T_task_tcp[:3, 3]), w)
+
     def _plan_letting_go(self, obs: Observation) -> Plan:
         """A plan that first lets the push off: after a push the command may lead the hand by up
         to :data:`MAX_LEAD_M`, into the bell; the command goes back to the observed TCP over
@@ -234,8 +241,7 @@ class PushBehaviour(Behaviour):
         if pressing:
             plan = self._plan_letting_go(obs)
         else:
-            T, w = self.commanded(obs)
-            plan = Plan(obs.t, geo.make_transform(T[:3, :3], obs.T_task_tcp[:3, 3]), w)
+            plan = self._plan_from_hand(obs)
         T = plan.last.T
         away = geo.unit_vector(T[:2, 3] - c)
         plan.move_in(np.array([*(T[:2, 3] + RETREAT_BACK_M * away), T[2, 3]]), RETREAT_BACK_S)

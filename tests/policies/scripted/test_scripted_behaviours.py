@@ -187,7 +187,7 @@ def test_after_a_push_the_command_goes_back_to_the_hand_gently():
     # lost 6, 11 or 14 cm from the goal (radius 15 cm): done; lost half way: start over
     [(0.94, "retreat"), (0.89, "retreat"), (0.86, "retreat"), (0.5, "approach")],
 )
-def test_a_push_that_loses_the_bell_inside_the_goal_retreats_instead_of_starting_over(bell_x, phase):
+def test_a_push_that_loses_the_bell_lets_go_at_once_and_inside_the_goal_stops(bell_x, phase):
     behaviour = PushBehaviour(ScriptedOptions())
     behaviour.update(_push_observation(0.0, (-0.3, 0.0), (0.0, 0.0)))
     assert behaviour.phase == "approach"
@@ -197,8 +197,9 @@ def test_a_push_that_loses_the_bell_inside_the_goal_retreats_instead_of_starting
     obs = _push_observation(1.0, (bell_x, 0.1), (bell_x, 0.0))
     plan = behaviour.update(obs)
     assert behaviour.phase == phase
-    if phase == "retreat":  # slid off the bell, the hand presses on nothing: let go of it at once
-        np.testing.assert_allclose(plan.pose_at(1.0)[0][:3, 3], obs.T_task_tcp[:3, 3], atol=1e-9)
+    # slid off the bell, the hand presses on nothing: either way it is let go of at once (relaxed
+    # from the lead, it ran on past the bell, and rising there it tipped the bell over)
+    np.testing.assert_allclose(plan.pose_at(1.0)[0][:3, 3], obs.T_task_tcp[:3, 3], atol=1e-9)
 
 
 def test_a_push_ends_10_cm_from_the_goal_by_letting_go_where_the_hand_is_and_lifting_it():
