@@ -25,8 +25,7 @@ Phases:
   the goal. A command more than :data:`MAX_LEAD_M` ahead of the observed tip is pulled back
   (no wind-up when blocked). If ``|beta| > LOST_RAD`` or the tip is far from the bell (the
   hand slid off it): let go of the hand at once and ``approach`` again, unless the bell is
-  already inside the goal
-  (:data:`LOST_INSIDE_GOAL_SHARE` of its radius). Within :data:`FINISH_M` of the goal, a bell
+  already inside the goal (:data:`LOST_INSIDE_GOAL_SHARE` of its radius). Within :data:`FINISH_M` of the goal, a bell
   whose push line passes the goal's centre within :data:`FINISH_MISS_M` is pushed straight on,
   no longer steered (:func:`finishing_line`).
 * ``retreat``: the kettlebell within :data:`ARRIVED_M` of the goal (or lost anywhere inside
@@ -143,19 +142,19 @@ class PushBehaviour(Behaviour):
         if self.phase == "approach" and t >= self.plan.end:
             self.set_phase(t, "push")
         if self.phase == "push":
-            to_go = remaining  # the bell's distance to the goal's centre [m]
+            travel = remaining  # how far the bell is to go [m]: to the goal's centre ...
             straight = finishing_line(tip - c, to_goal)
-            if straight is not None:  # near the goal: push on along the line it is on
-                u, remaining = straight
+            if straight is not None:  # ... or, near the goal, on along the line it is on
+                u, travel = straight
             beta = around_angle(tip - c, u)
             lost = abs(beta) > LOST_RAD or np.linalg.norm(tip - c) > radius + 2 * STANDOFF_M
-            if lost and to_go < LOST_INSIDE_GOAL_SHARE * float(s["goal_radius"]):
+            if lost and remaining < LOST_INSIDE_GOAL_SHARE * float(s["goal_radius"]):
                 return self._retreat(obs, c, pressing=False)
-            if to_go < ARRIVED_M:
+            if remaining < ARRIVED_M:
                 return self._retreat(obs, c, pressing=True)
             if lost:
                 return self._approach(obs, s, u)
-            return self._push(obs, s["kettlebell_pose"], u, beta, remaining)
+            return self._push(obs, s["kettlebell_pose"], u, beta, travel)
         if self.phase == "retreat" and t >= self.plan.end:
             self.set_phase(t, "done")
         if self.phase == "done":  # hold where the retreat ended
@@ -180,7 +179,7 @@ class PushBehaviour(Behaviour):
         self.plan = plan
         return plan
 
-    def _push(self, obs: Observation, T_bell: np.ndarray, u: np.ndarray, beta: float, remaining: float) -> Plan:
+    def _push(self, obs: Observation, T_bell: np.ndarray, u: np.ndarray, beta: float, travel: float) -> Plan:
         c = T_bell[:2, 3]
         T0, _ = self.commanded(obs)
         p0 = T0[:3, 3].copy()
@@ -196,9 +195,8 @@ class PushBehaviour(Behaviour):
         around = float(np.clip(-AROUND_GAIN_1_S * beta * distance, -MAX_AROUND_SPEED_M_S, MAX_AROUND_SPEED_M_S))
         forward = PUSH_SPEED_M_S * max(0.2, 1.0 - abs(beta) / LOST_RAD)  # slow down to get round behind it
         v = np.array([*(forward * to_centre + around * ccw), 0.0])
-        # the kettlebell has `remaining` to go; the command goes as far beyond where it is now
+        # the kettlebell has `travel` to go; the command goes as far beyond where it is now
         # (on a compliant arm the lead is the hand's give, not distance the bell will move)
-        travel = remaining
         yaw = float(np.arctan2(to_centre[1], to_centre[0]))
         plan = Plan(obs.t, tcp_forward(yaw, p0, push_pitch(T_bell, yaw)), CRADLE_WIDTH_M, v0=v)
         horizon = self.horizon_steps * self.step_dt_s
@@ -213,7 +211,8 @@ class PushBehaviour(Behaviour):
 
     def _plan_from_hand(self, obs: Observation) -> Plan:
         """A plan that lets go at once: it starts at the observed tip, with the commanded
-        orientation and width (for a hand that slid off the bell and presses on nothing)."""
+        orientation and width (the first approach, and a hand that slid off the bell: it
+        presses on nothing)."""
         T, w = self.commanded(obs)
         return Plan(obs.t, geo.make_transform(T[:3, :3], obs.T_task_tcp[:3, 3]), w)
 
