@@ -311,6 +311,12 @@ def unit_vector(v: np.ndarray, min_norm: float = 1e-6) -> np.ndarray:
     return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), min_norm)
 
 
+def cross_2d(a: np.ndarray, b: np.ndarray) -> float:
+    """z of the cross product of two xy vectors ``(2,)``: ``|a| |b| sin`` of the
+    counter-clockwise angle from ``a`` to ``b``."""
+    return float(a[0] * b[1] - a[1] * b[0])
+
+
 def wrap_angle(angle: float) -> float:
     """``angle`` [rad] wrapped into ``[-pi, pi)``."""
     return float((angle + np.pi) % (2.0 * np.pi) - np.pi)

@@ -25,9 +25,9 @@ Phases:
   the goal. A command more than :data:`MAX_LEAD_M` ahead of the observed tip is pulled back
   (no wind-up when blocked). If ``|beta| > LOST_RAD`` or the tip is far from the bell (the
   hand slid off it): let go of the hand at once and ``approach`` again, unless the bell is
-  already inside the goal (:data:`LOST_INSIDE_GOAL_SHARE` of its radius). Within :data:`FINISH_M` of the goal, a bell
-  whose push line passes the goal's centre within :data:`FINISH_MISS_M` is pushed straight on,
-  no longer steered (:func:`finishing_line`).
+  already inside the goal (:data:`LOST_INSIDE_GOAL_SHARE` of its radius). Within
+  :data:`FINISH_M` of the goal, a bell whose push line passes the goal's centre within
+  :data:`FINISH_MISS_M` is pushed straight on, no longer steered (:func:`finishing_line`).
 * ``retreat``: the kettlebell within :data:`ARRIVED_M` of the goal (or lost anywhere inside
   it): let go of the hand where it is, over :data:`RELAX_S`, draw it :data:`RETREAT_BACK_M`
   back from the bell, lift it :data:`RETREAT_UP_M`, ``done``. (Pushing on to 5 cm from the
@@ -95,7 +95,7 @@ def around_angle(r: np.ndarray, u: np.ndarray) -> float:
     """Signed angle [rad] (counter-clockwise) of the tip offset ``r`` (from the kettlebell's
     centre, xy) from the push point straight behind it, direction ``-u``."""
     back = -u
-    return float(np.arctan2(back[0] * r[1] - back[1] * r[0], float(np.dot(back, r))))
+    return float(np.arctan2(geo.cross_2d(back, r), float(np.dot(back, r))))
 
 
 def finishing_line(r: np.ndarray, to_goal: np.ndarray) -> tuple[np.ndarray, float] | None:
@@ -112,7 +112,7 @@ def finishing_line(r: np.ndarray, to_goal: np.ndarray) -> tuple[np.ndarray, floa
         return None
     direction = geo.unit_vector(-r)
     along = float(np.dot(to_goal, direction))
-    miss = abs(float(direction[0] * to_goal[1] - direction[1] * to_goal[0]))
+    miss = abs(geo.cross_2d(direction, to_goal))
     if along <= 0.0 or miss > FINISH_MISS_M:
         return None
     return direction, along
@@ -237,10 +237,7 @@ class PushBehaviour(Behaviour):
         that slid off the bell is let go at once (relaxed from the lead, the command drew it on
         past the bell, and rising there it hooked and tipped the bell)."""
         self.set_phase(obs.t, "retreat")
-        if pressing:
-            plan = self._plan_letting_go(obs)
-        else:
-            plan = self._plan_from_hand(obs)
+        plan = self._plan_letting_go(obs) if pressing else self._plan_from_hand(obs)
         T = plan.last.T
         away = geo.unit_vector(T[:2, 3] - c)
         plan.move_in(np.array([*(T[:2, 3] + RETREAT_BACK_M * away), T[2, 3]]), RETREAT_BACK_S)

@@ -539,6 +539,13 @@ def test_unit_vector_has_length_one_and_keeps_the_direction(v):
     np.testing.assert_allclose(u * np.linalg.norm(v), v, atol=1e-9)
 
 
+@given(st.lists(st.floats(-10.0, 10.0), min_size=2, max_size=2), st.lists(st.floats(-10.0, 10.0), min_size=2, max_size=2))
+def test_cross_2d_is_the_z_of_the_3d_cross_product(a, b):
+    assert geo.cross_2d(a, b) == pytest.approx(np.cross([*a, 0.0], [*b, 0.0])[2], abs=1e-9)
+    assert geo.cross_2d(b, a) == pytest.approx(-geo.cross_2d(a, b), abs=1e-9)
+    assert geo.cross_2d([1.0, 0.0], [0.0, 1.0]) == 1.0  # counter-clockwise is positive
+
+
 def test_unit_vector_of_a_tiny_vector_stays_finite_and_short():
     np.testing.assert_array_equal(geo.unit_vector(np.zeros(2)), np.zeros(2))
     np.testing.assert_allclose(geo.unit_vector(np.array([1e-9, 0.0])), [1e-3, 0.0])
