@@ -21,7 +21,11 @@ Phases:
   With ``beta`` the tip's angle around the bell from the point straight behind it (on the
   goal line), the tip moves towards the centre at ``PUSH_SPEED (1 - |beta| / LOST_RAD)`` and
   round the bell at ``-AROUND_GAIN beta r`` (tangentially): it slides back behind the centre
-  while the goal line is re-aimed each call. The line stops where the kettlebell would reach
+  while the goal line is re-aimed each call. The gripper turns from the line through the
+  centre back towards the goal line by ``beta``, at most :data:`CRADLE_STEER_RAD`: the bell,
+  held between the fingers, goes where the cradle faces (facing along the line through the
+  centre, the hand carried the bell sideways instead of getting round it, and the push ran
+  10 deg off the goal line for seconds). The line stops where the kettlebell would reach
   the goal. A command more than :data:`MAX_LEAD_M` ahead of the observed tip is pulled back
   (no wind-up when blocked). If ``|beta| > LOST_RAD`` or the tip is far from the bell (the
   hand slid off it): let go of the hand at once and ``approach`` again, unless the bell is
@@ -80,6 +84,9 @@ RETREAT_BACK_S = 0.4  # ... in this time [s]
 FINISH_M = 0.35
 #: ... a bell that, pushed straight on, passes the goal's centre this close [m] is no longer steered
 FINISH_MISS_M = 0.08
+#: the gripper turns from the line through the bell's centre towards the goal line by the tip's
+#: angle round the bell, at most this much [rad] (the cradle steers the bell it holds)
+CRADLE_STEER_RAD = np.radians(20.0)
 
 
 def push_pitch(T_task_kettlebell: np.ndarray, yaw: float) -> float:
@@ -198,6 +205,7 @@ class PushBehaviour(Behaviour):
         # the kettlebell has `travel` to go; the command goes as far beyond where it is now
         # (on a compliant arm the lead is the hand's give, not distance the bell will move)
         yaw = float(np.arctan2(to_centre[1], to_centre[0]))
+        yaw -= float(np.clip(beta, -CRADLE_STEER_RAD, CRADLE_STEER_RAD))  # face the goal line
         plan = Plan(obs.t, tcp_forward(yaw, p0, push_pitch(T_bell, yaw)), CRADLE_WIDTH_M, v0=v)
         horizon = self.horizon_steps * self.step_dt_s
         speed = float(np.linalg.norm(v))

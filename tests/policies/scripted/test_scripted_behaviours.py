@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from core import geometry as geo
 from core.errors import ConfigError
 from core.registry import BuildContext
-from core.umi import R_TCP_DOWN, R_TCP_FORWARD
+from core.umi import R_TCP_DOWN, R_TCP_FORWARD, tcp_heading
 from core.values import Observation
 from policies.scripted.config import ScriptedOptions
 from policies.scripted.cup import MAX_GRASP_SKEW_RAD, choose_grasp_yaw, plan_grasp
@@ -18,6 +18,7 @@ from policies.scripted.plan import Plan
 from policies.scripted.policy import BEHAVIOURS, ScriptedPolicy
 from policies.scripted.poses import tcp_down, tcp_forward
 from policies.scripted.push import (
+    CRADLE_STEER_RAD,
     FINISH_M,
     FINISH_MISS_M,
     HANDLE_IN_LINE_PITCH_RAD,
@@ -265,6 +266,24 @@ def test_near_the_goal_a_bell_on_a_line_through_it_is_pushed_straight_on(bell_y,
         assert sideways == pytest.approx(0.0, abs=1e-9)
         # the line ends where the bell, 7 cm ahead of the tip, is closest to the goal's centre
         assert plan.pose_at(plan.end)[0][0, 3] == pytest.approx(0.68 + 0.25)
+
+
+@pytest.mark.parametrize(("beta_deg", "heading_deg"), [(10.0, 0.0), (-15.0, 0.0), (35.0, 15.0), (-35.0, -15.0)])
+def test_the_cradle_turns_to_face_the_goal_line_by_the_tip_s_angle_round_the_bell(beta_deg, heading_deg):
+    """The bell sits between the fingers and goes where the cradle faces: the tip ``beta`` round
+    the bell from straight behind it, the gripper turns from the line through the bell's centre
+    (``beta`` off the goal line) back to the goal line, by at most CRADLE_STEER_RAD (20 deg).
+    (Facing along the line through the centre, the hand carried the bell sideways instead of
+    getting round it: the push ran 10 deg off the goal line for seconds.)"""
+    behaviour = PushBehaviour(ScriptedOptions())
+    behaviour.update(_push_observation(0.0, (-0.3, 0.0), (0.0, 0.0)))
+    behaviour.set_phase(1.0, "push")
+    beta = np.radians(beta_deg)
+    tip = np.array([0.3, 0.0]) - 0.07 * np.array([np.cos(beta), np.sin(beta)])
+    plan = behaviour.update(_push_observation(1.0, tip, (0.3, 0.0)))  # the goal 0.7 m along +x
+    assert behaviour.phase == "push"
+    assert np.degrees(tcp_heading(plan.pose_at(1.0)[0][:3, :3])) == pytest.approx(heading_deg, abs=1e-6)
+    assert np.degrees(CRADLE_STEER_RAD) == pytest.approx(20.0)
 
 
 @pytest.mark.parametrize(
