@@ -27,3 +27,15 @@ GRIPPER_MAX_WIDTH = 0.085
 R_TCP_DOWN = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 #: TCP level, pointing along world +x (z forward = +x, y down = world -z).
 R_TCP_FORWARD = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+
+
+def tcp_heading(R_tcp: np.ndarray) -> float:
+    """Which way a TCP faces about the vertical [rad]: the yaw of ``z_up x x_tcp``.
+
+    ``R_tcp`` ``(3, 3)``: the TCP's orientation in a frame with z up (task, world). The TCP's
+    x axis points to the gripper's right, so ``z_up x x`` points where the gripper faces,
+    level or tipped down by any pitch, straight down included (where the z axis, its approach
+    direction, has no horizontal part). Undefined (0) when x itself is vertical (the fingers
+    closing up and down)."""
+    x = np.asarray(R_tcp, float)[:3, 0]
+    return float(np.arctan2(x[0], -x[1]))  # z x (x0, x1, x2) = (-x1, x0, 0)

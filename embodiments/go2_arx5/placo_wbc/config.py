@@ -80,6 +80,12 @@ class PlacoWbcOptions(BaseModel):
     walking_yaw_deadband_rad: float = Field(
         0.0, ge=0.0, description="while walking, the body turns to face the target beyond this bearing [rad]"
     )
+    walking_heading_share: float = Field(
+        0.0, ge=0.0, le=1.0, description="while walking, each goal yaw of the body turns this share of the way from "
+        "the target's bearing to the way the TCP target faces (core.umi.tcp_heading; a push's line). The base goal is "
+        "behind the target along that yaw, so a long walk ends facing the TCP's way, sooner with a larger share; "
+        "0: the body faces the target",
+    )
     max_step_m: float = Field(0.12, gt=0.0, description="longest foot displacement of one step [m]")
     max_step_yaw_rad: float = Field(0.2, gt=0.0, description="largest base turn per gait cycle [rad]")
     step_height_m: float = Field(0.06, gt=0.0, description="swing foot apex above the ground [m]")

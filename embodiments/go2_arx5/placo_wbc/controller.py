@@ -36,6 +36,7 @@ import numpy as np
 import pinocchio as pin
 
 from core import geometry as geo
+from core import umi
 from core.errors import CompatibilityError, SafetyError
 from core.interfaces.controller import Controller
 from core.values import JointCommand, OdometryReading, PreviewTargets, RobotState
@@ -202,7 +203,11 @@ class PlacoWbc(Controller):
     def _base_goal(self, T_W_target: np.ndarray) -> tuple[float, float, float]:
         """Feet-frame pose (x, y, yaw) in ``W`` that puts the target at the comfortable reach,
         turned to face it: standing, only beyond ``step_trigger_yaw_rad`` of bearing; walking
-        (and the target more than half the reach away), beyond ``walking_yaw_deadband_rad``."""
+        (and the target more than half the reach away), beyond ``walking_yaw_deadband_rad``,
+        and turned ``walking_heading_share`` of the way on to where the target TCP faces (the
+        base goal then lies behind the target along that turn, so a long walk comes to face it).
+        (A push leads the hand along its line: facing the hand alone, the body stood 25-30 deg
+        off that line, the push's sideways part twisted it, and the hand slid off the bell.)"""
         o = self.options
         c, yaw = self.gait.frame()
         T_feet = planar_frame(c, yaw)
@@ -212,9 +217,13 @@ class PlacoWbc(Controller):
         bearing = float(np.arctan2(d[1], d[0]))
         # standing, the body turns only for a large bearing; walking, it keeps facing a target that is
         # not right over it (else a yaw the feet slip into under a hand load is never turned back)
-        far = float(np.hypot(d[0], d[1])) > 0.5 * o.reach_x_m
-        deadband = o.walking_yaw_deadband_rad if self.gait.walking and far else o.step_trigger_yaw_rad
-        goal_yaw = yaw + bearing if abs(bearing) > deadband else yaw
+        walking = self.gait.walking and float(np.hypot(d[0], d[1])) > 0.5 * o.reach_x_m
+        turn = bearing
+        if walking and o.walking_heading_share > 0.0:
+            heading = geo.wrap_angle(umi.tcp_heading(T_W_target[:3, :3]) - yaw)
+            turn += o.walking_heading_share * geo.wrap_angle(heading - bearing)
+        deadband = o.walking_yaw_deadband_rad if walking else o.step_trigger_yaw_rad
+        goal_yaw = yaw + turn if abs(turn) > deadband else yaw
         goal_xy = T_W_target[:2, 3] - geo.yaw_rotation(goal_yaw)[:2, :2] @ reach
         return float(goal_xy[0]), float(goal_xy[1]), float(goal_yaw)
 

@@ -73,20 +73,21 @@ class PushWalk:
 
 def push_walk(
     options: PlacoWbcOptions, speed: float, distance: float, hand_force_n: float = 0.0,
-    reach_s: float = 3.0, settle_s: float = 1.0, after_s: float = 2.0,
+    reach_s: float = 3.0, settle_s: float = 1.0, after_s: float = 2.0, heading_rad: float = 0.0,
 ) -> PushWalk:  # fmt: skip
     """The hand carried along the floor at the kettlebell push's pose: it moves down to the pose
     (finger tips 2.5 cm up, 0.45 m ahead of the base, pointing down) over ``reach_s``, holds it
     ``settle_s``, then the target moves ``distance`` [m] straight ahead (+x) at ``speed`` [m/s]
     while a constant ``hand_force_n`` [N] pushes the gripper back (-x), as the bell does; the run
-    goes on ``after_s`` after the target stops."""
+    goes on ``after_s`` after the target stops. ``heading_rad``: the gripper turned this much
+    about the vertical from the walking direction."""
     from policies.scripted.poses import tcp_forward
     from policies.scripted.push import PUSH_HEIGHT_M, PUSH_PITCH_RAD
 
     scene = floor_scene()
     controller = PlacoWbc(options, embodiment=scene.embodiment)
     T_start = scene.actuator.T_world_tcp()
-    T_push = tcp_forward(0.0, [0.45, 0.0, PUSH_HEIGHT_M], PUSH_PITCH_RAD)
+    T_push = tcp_forward(heading_rad, [0.45, 0.0, PUSH_HEIGHT_M], PUSH_PITCH_RAD)
     t_move, moving_s = reach_s + settle_s, distance / speed
 
     def target(t: float) -> np.ndarray:

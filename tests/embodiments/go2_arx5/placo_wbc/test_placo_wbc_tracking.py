@@ -217,3 +217,21 @@ def test_a_trot_under_a_hand_load_keeps_facing_its_target():
     straight (measured 0.04 rad)."""
     assert abs(_yaw_after_a_loaded_trot(0.0)) < 0.2
     assert abs(_yaw_after_a_loaded_trot(0.35)) > 0.5
+
+
+def test_walking_with_a_heading_share_the_body_comes_to_face_where_the_gripper_faces():
+    """The hand carried 0.6 m straight ahead with the gripper facing 0.6 rad (34 deg) to the
+    left of that: facing the target (``walking_heading_share`` 0) the body ends straight. With
+    a share, each goal yaw turns part of the way to the gripper's heading (a push's line) and
+    the base goal lies behind the hand along it, so the walk ends facing the heading
+    (measured 0.56 rad with 0.5)."""
+
+    def final_yaw(share):
+        options = PlacoWbcOptions(stepping=True, gait="trot", walking_heading_share=share)
+        w = push_walk(options, 0.1, 0.6, heading_rad=0.6, after_s=1.0)
+        assert not w.controller.last_hold_reason.startswith("fallen"), w.controller.last_hold_reason
+        T = w.scene.actuator.T_world_base()
+        return float(np.arctan2(T[1, 0], T[0, 0]))
+
+    assert abs(final_yaw(0.0)) < 0.15
+    assert abs(final_yaw(0.5) - 0.6) < 0.15
