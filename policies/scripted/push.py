@@ -25,7 +25,9 @@ Phases:
   centre back towards the goal line by ``beta``, at most :data:`CRADLE_STEER_RAD`: the bell,
   held between the fingers, goes where the cradle faces (facing along the line through the
   centre, the hand carried the bell sideways instead of getting round it, and the push ran
-  10 deg off the goal line for seconds). The line stops where the kettlebell would reach
+  10 deg off the goal line for seconds). The gripper turns at most :data:`MAX_TURN_RATE_RAD_S`
+  from the commanded heading (turned at once, it chased every wobble of the hand round the bell;
+  on the Go2, 14 of 300 pushes fell, 9 now). The line stops where the kettlebell would reach
   the goal. A command more than :data:`MAX_LEAD_M` ahead of the observed tip is pulled back
   (no wind-up when blocked). If ``|beta| > LOST_RAD`` or the tip is far from the bell (the
   hand slid off it): let go of the hand at once and ``approach`` again, unless the bell is
@@ -48,6 +50,7 @@ from __future__ import annotations
 import numpy as np
 
 from core import geometry as geo
+from core.umi import tcp_heading
 from core.values import Observation
 from policies.scripted.behaviour import Behaviour
 from policies.scripted.plan import Plan
@@ -87,6 +90,8 @@ FINISH_MISS_M = 0.08
 #: the gripper turns from the line through the bell's centre towards the goal line by the tip's
 #: angle round the bell, at most this much [rad] (the cradle steers the bell it holds)
 CRADLE_STEER_RAD = np.radians(20.0)
+#: the pushing gripper turns about the vertical at most this fast [rad/s]
+MAX_TURN_RATE_RAD_S = 1.0
 
 
 def push_pitch(T_task_kettlebell: np.ndarray, yaw: float) -> float:
@@ -206,6 +211,9 @@ class PushBehaviour(Behaviour):
         # (on a compliant arm the lead is the hand's give, not distance the bell will move)
         yaw = float(np.arctan2(to_centre[1], to_centre[0]))
         yaw -= float(np.clip(beta, -CRADLE_STEER_RAD, CRADLE_STEER_RAD))  # face the goal line
+        commanded_yaw = tcp_heading(T0[:3, :3])
+        step = MAX_TURN_RATE_RAD_S / self.rate_hz
+        yaw = commanded_yaw + float(np.clip(geo.wrap_angle(yaw - commanded_yaw), -step, step))
         plan = Plan(obs.t, tcp_forward(yaw, p0, push_pitch(T_bell, yaw)), CRADLE_WIDTH_M, v0=v)
         horizon = self.horizon_steps * self.step_dt_s
         speed = float(np.linalg.norm(v))

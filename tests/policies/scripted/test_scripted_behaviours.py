@@ -22,6 +22,7 @@ from policies.scripted.push import (
     FINISH_M,
     FINISH_MISS_M,
     HANDLE_IN_LINE_PITCH_RAD,
+    MAX_TURN_RATE_RAD_S,
     PUSH_PITCH_RAD,
     RELAX_S,
     RETREAT_BACK_M,
@@ -280,10 +281,28 @@ def test_the_cradle_turns_to_face_the_goal_line_by_the_tip_s_angle_round_the_bel
     behaviour.set_phase(1.0, "push")
     beta = np.radians(beta_deg)
     tip = np.array([0.3, 0.0]) - 0.07 * np.array([np.cos(beta), np.sin(beta)])
-    plan = behaviour.update(_push_observation(1.0, tip, (0.3, 0.0)))  # the goal 0.7 m along +x
+    for t in 1.0 + 0.1 * np.arange(5):  # the turn takes a few calls (MAX_TURN_RATE_RAD_S)
+        plan = behaviour.update(_push_observation(t, tip, (0.3, 0.0)))  # the goal 0.7 m along +x
     assert behaviour.phase == "push"
-    assert np.degrees(tcp_heading(plan.pose_at(1.0)[0][:3, :3])) == pytest.approx(heading_deg, abs=1e-6)
+    assert np.degrees(tcp_heading(plan.pose_at(t)[0][:3, :3])) == pytest.approx(heading_deg, abs=1e-6)
     assert np.degrees(CRADLE_STEER_RAD) == pytest.approx(20.0)
+
+
+def test_the_pushing_gripper_turns_at_most_its_turn_rate_per_call():
+    """The tip 35 deg round the bell asks the cradle to face 35 deg off the commanded heading
+    (the goal line, 0 deg): each call at 10 Hz turns it MAX_TURN_RATE_RAD_S / 10 further, then
+    it stays at the 15 deg the steering asks for."""
+    behaviour = PushBehaviour(ScriptedOptions())
+    behaviour.update(_push_observation(0.0, (-0.3, 0.0), (0.0, 0.0)))
+    behaviour.set_phase(1.0, "push")
+    beta = np.radians(35.0)
+    tip = np.array([0.3, 0.0]) - 0.07 * np.array([np.cos(beta), np.sin(beta)])
+    headings = []
+    for t in 1.0 + 0.1 * np.arange(5):
+        plan = behaviour.update(_push_observation(t, tip, (0.3, 0.0)))
+        headings.append(tcp_heading(plan.pose_at(t)[0][:3, :3]))
+    step = MAX_TURN_RATE_RAD_S / behaviour.rate_hz
+    np.testing.assert_allclose(headings, np.minimum(step * np.arange(1, 6), np.radians(15.0)), atol=1e-9)
 
 
 @pytest.mark.parametrize(
