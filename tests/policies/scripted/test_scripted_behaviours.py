@@ -269,6 +269,22 @@ def test_near_the_goal_a_bell_on_a_line_through_it_is_pushed_straight_on(bell_y,
         assert plan.pose_at(plan.end)[0][0, 3] == pytest.approx(0.68 + 0.25)
 
 
+def _pushing_headings(beta, calls=5):
+    """The commanded gripper heading [rad] at each of ``calls`` pushing calls (10 Hz) with the
+    tip held ``beta`` [rad] round the bell from straight behind it, the goal 0.7 m along +x
+    (the approach leaves the gripper facing the goal line, heading 0)."""
+    behaviour = PushBehaviour(ScriptedOptions())
+    behaviour.update(_push_observation(0.0, (-0.3, 0.0), (0.0, 0.0)))
+    behaviour.set_phase(1.0, "push")
+    tip = np.array([0.3, 0.0]) - 0.07 * np.array([np.cos(beta), np.sin(beta)])
+    headings = []
+    for t in 1.0 + np.arange(calls) / behaviour.rate_hz:
+        plan = behaviour.update(_push_observation(t, tip, (0.3, 0.0)))
+        assert behaviour.phase == "push"
+        headings.append(tcp_heading(plan.pose_at(t)[0][:3, :3]))
+    return headings
+
+
 @pytest.mark.parametrize(("beta_deg", "heading_deg"), [(10.0, 0.0), (-15.0, 0.0), (35.0, 15.0), (-35.0, -15.0)])
 def test_the_cradle_turns_to_face_the_goal_line_by_the_tip_s_angle_round_the_bell(beta_deg, heading_deg):
     """The bell sits between the fingers and goes where the cradle faces: the tip ``beta`` round
@@ -276,15 +292,8 @@ def test_the_cradle_turns_to_face_the_goal_line_by_the_tip_s_angle_round_the_bel
     (``beta`` off the goal line) back to the goal line, by at most CRADLE_STEER_RAD (20 deg).
     (Facing along the line through the centre, the hand carried the bell sideways instead of
     getting round it: the push ran 10 deg off the goal line for seconds.)"""
-    behaviour = PushBehaviour(ScriptedOptions())
-    behaviour.update(_push_observation(0.0, (-0.3, 0.0), (0.0, 0.0)))
-    behaviour.set_phase(1.0, "push")
-    beta = np.radians(beta_deg)
-    tip = np.array([0.3, 0.0]) - 0.07 * np.array([np.cos(beta), np.sin(beta)])
-    for t in 1.0 + 0.1 * np.arange(5):  # the turn takes a few calls (MAX_TURN_RATE_RAD_S)
-        plan = behaviour.update(_push_observation(t, tip, (0.3, 0.0)))  # the goal 0.7 m along +x
-    assert behaviour.phase == "push"
-    assert np.degrees(tcp_heading(plan.pose_at(t)[0][:3, :3])) == pytest.approx(heading_deg, abs=1e-6)
+    headings = _pushing_headings(np.radians(beta_deg))  # the turn takes a few calls (MAX_TURN_RATE_RAD_S)
+    assert np.degrees(headings[-1]) == pytest.approx(heading_deg, abs=1e-6)
     assert np.degrees(CRADLE_STEER_RAD) == pytest.approx(20.0)
 
 
@@ -292,16 +301,9 @@ def test_the_pushing_gripper_turns_at_most_its_turn_rate_per_call():
     """The tip 35 deg round the bell asks the cradle to face 35 deg off the commanded heading
     (the goal line, 0 deg): each call at 10 Hz turns it MAX_TURN_RATE_RAD_S / 10 further, then
     it stays at the 15 deg the steering asks for."""
-    behaviour = PushBehaviour(ScriptedOptions())
-    behaviour.update(_push_observation(0.0, (-0.3, 0.0), (0.0, 0.0)))
-    behaviour.set_phase(1.0, "push")
-    beta = np.radians(35.0)
-    tip = np.array([0.3, 0.0]) - 0.07 * np.array([np.cos(beta), np.sin(beta)])
-    headings = []
-    for t in 1.0 + 0.1 * np.arange(5):
-        plan = behaviour.update(_push_observation(t, tip, (0.3, 0.0)))
-        headings.append(tcp_heading(plan.pose_at(t)[0][:3, :3]))
-    step = MAX_TURN_RATE_RAD_S / behaviour.rate_hz
+    headings = _pushing_headings(np.radians(35.0))
+    step = 0.1  # rad per call: 1 rad/s at 10 Hz
+    assert MAX_TURN_RATE_RAD_S / PushBehaviour.rate_hz == pytest.approx(step)
     np.testing.assert_allclose(headings, np.minimum(step * np.arange(1, 6), np.radians(15.0)), atol=1e-9)
 
 
