@@ -214,7 +214,8 @@ def make_transform(R: np.ndarray | None = None, p: np.ndarray | None = None) -> 
     """Homogeneous ``(..., 4, 4)`` transform from a rotation ``(..., 3, 3)`` and a translation."""
     R = np.eye(3) if R is None else _as_array(R, (3, 3), "rotation matrix")
     p = np.zeros(3) if p is None else _as_array(p, (3,), "translation")
-    batch = np.broadcast_shapes(R.shape[:-2], p.shape[:-1])
+    # one transform (the common case, 50 Hz control loops) skips the batch broadcasting
+    batch = () if R.ndim == 2 and p.ndim == 1 else np.broadcast_shapes(R.shape[:-2], p.shape[:-1])
     T = np.zeros((*batch, 4, 4))
     T[..., :3, :3] = R
     T[..., :3, 3] = p
@@ -240,7 +241,8 @@ def invert_transform(T: np.ndarray) -> np.ndarray:
     Rt = np.swapaxes(T[..., :3, :3], -1, -2)
     out[..., :3, :3] = Rt
     out[..., :3, 3] = -(Rt @ T[..., :3, 3, None])[..., 0]
-    out[..., 3, :] = (0.0, 0.0, 0.0, 1.0)
+    out[..., 3, :3] = 0.0
+    out[..., 3, 3] = 1.0
     return out
 
 
@@ -288,6 +290,9 @@ def geodesic_angle(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
     R_b = _as_array(R_b, (3, 3), "rotation matrix")
     M = R_a @ np.swapaxes(R_b, -1, -2)
     cos = (M[..., 0, 0] + M[..., 1, 1] + M[..., 2, 2] - 1.0) / 2.0
+    if M.ndim == 2:  # one pair (the common case, 50 Hz control loops): scalar arithmetic, same sums
+        v0, v1, v2 = M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1]
+        return np.arctan2(np.sqrt(v0 * v0 + v1 * v1 + v2 * v2) / 2.0, cos)
     vee = np.stack([M[..., 2, 1] - M[..., 1, 2], M[..., 0, 2] - M[..., 2, 0], M[..., 1, 0] - M[..., 0, 1]], -1)
     sin = np.linalg.norm(vee, axis=-1) / 2.0
     return np.arctan2(sin, cos)

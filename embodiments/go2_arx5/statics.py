@@ -13,8 +13,11 @@ carry the weight exactly and balance the other moments (least squares).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pinocchio as pin
+from scipy.linalg import lapack
 
 from embodiments.go2_arx5.pinocchio_model import NV_BASE
 
@@ -23,10 +26,35 @@ FORCE_ROW_WEIGHT = 1e6  #: the weight is carried exactly before any moment is ba
 
 
 def contact_jacobian(model: pin.Model, data: pin.Data, q: np.ndarray, frame_ids: list[int]) -> np.ndarray:
-    """Stacked world-aligned linear Jacobians ``(3k, nv)`` of the frames (kinematics refreshed)."""
+    """Stacked world-aligned linear Jacobians ``(3k, nv)`` of the frames (joint kinematics and
+    these frames' placements refreshed)."""
     pin.computeJointJacobians(model, data, q)
-    pin.updateFramePlacements(model, data)
-    return np.vstack([pin.getFrameJacobian(model, data, f, pin.LOCAL_WORLD_ALIGNED)[:3] for f in frame_ids])
+    return np.vstack([_frame_jacobian(model, data, f)[:3] for f in frame_ids])
+
+
+def _frame_jacobian(model: pin.Model, data: pin.Data, frame_id: int) -> np.ndarray:
+    """World-aligned Jacobian ``(6, nv)`` of one frame after ``computeJointJacobians`` (its
+    placement refreshed first: only the frames used are updated, not all of them)."""
+    pin.updateFramePlacement(model, data, frame_id)
+    return pin.getFrameJacobian(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED)
+
+
+def _solve(M: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``M^-1 b`` for a small square ``M``: LAPACK's ``gesv`` called directly, the routine
+    ``np.linalg.solve`` runs (the same numbers), without its wrapper's cost (about 50 us of a
+    50 Hz controller step)."""
+    _, _, x, info = lapack.dgesv(M, b)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"singular contact force system (LAPACK gesv info {info})")
+    return x
+
+
+@functools.lru_cache(maxsize=8)
+def _inverse_force_weights(k: int) -> np.ndarray:
+    """``(3k,)`` read-only: the inverse weights of the ``k`` foot forces' x, y, z components."""
+    w = np.tile([1.0 / HORIZONTAL_WEIGHT, 1.0 / HORIZONTAL_WEIGHT, 1.0], k)
+    w.flags.writeable = False
+    return w
 
 
 def standing_torques(
@@ -47,12 +75,12 @@ def standing_torques(
     Jc = contact_jacobian(model, data, q, frame_ids)
     if external is not None:
         frame_id, force = external
-        load = pin.getFrameJacobian(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED)[:3].T @ np.asarray(force, float)
+        load = _frame_jacobian(model, data, frame_id)[:3].T @ np.asarray(force, float)
         g = g - load  # ``load``: the external force's generalized force
     A = Jc[:, :NV_BASE].T  # (6, 3k): base rows of Jc^T (3 force, then 3 moment rows)
-    w_inv = np.tile([1.0 / HORIZONTAL_WEIGHT, 1.0 / HORIZONTAL_WEIGHT, 1.0], len(frame_ids))
+    w_inv = _inverse_force_weights(len(frame_ids))
     if len(frame_ids) >= 3:  # least norm in the weighted metric
-        f = w_inv * (A.T @ np.linalg.solve((A * w_inv) @ A.T, g[:NV_BASE]))
+        f = w_inv * (A.T @ _solve((A * w_inv) @ A.T, g[:NV_BASE]))
     else:  # the moment about the feet's line is out of reach: least squares, force rows held exactly
         w_half = np.sqrt(w_inv)
         rows = np.array([FORCE_ROW_WEIGHT] * 3 + [1.0] * 3)

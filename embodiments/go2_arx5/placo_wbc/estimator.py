@@ -63,8 +63,8 @@ class LegOdometry:
     def feet_in_base(self, q_joints: np.ndarray) -> np.ndarray:
         """Foot centres ``(4, 3)`` [m] in the base frame for joint angles ``(18,)``."""
         self._q[pm.NQ_BASE :] = q_joints
-        pin.framesForwardKinematics(self.model, self.data, self._q)
-        return np.array([self.data.oMf[f].translation for f in self.frame_ids])
+        pin.forwardKinematics(self.model, self.data, self._q)  # then only the four feet's frames
+        return np.array([pin.updateFramePlacement(self.model, self.data, f).translation for f in self.frame_ids])
 
     def update(self, t: float, q_joints: np.ndarray, anchors: np.ndarray, stance: np.ndarray,
                gravity_base: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
@@ -72,7 +72,7 @@ class LegOdometry:
         ``W`` and the stance mask ``(4,)``, its tilt corrected by ``gravity_base`` ``(3,)`` (the
         IMU's gravity direction in the base frame) when given; also recorded for :meth:`at`."""
         feet_b = self.feet_base = self.feet_in_base(q_joints)
-        on, feet = anchors[stance], feet_b[stance]
+        on, feet = (anchors, feet_b) if stance.all() else (anchors[stance], feet_b[stance])
         if len(on) < 3:  # two feet (a trot) leave the roll about their line open
             if gravity_base is None:
                 raise ValueError("leg odometry on fewer than three stance feet needs the IMU's gravity")
@@ -108,9 +108,14 @@ class LegOdometry:
         return R.reshape(3, 3) @ R_feet
 
     def at(self, t: float) -> np.ndarray:
-        """The recorded estimate nearest in time to ``t`` (the oldest one if ``t`` is older)."""
-        times = np.array([h[0] for h in self.history])
-        return self.history[int(np.argmin(np.abs(times - t)))][1]
+        """The recorded estimate nearest in time to ``t`` (the oldest one if ``t`` is older; of
+        two equally near, the older). The history is in time order, and the odometry's stamp is
+        mostly the newest: the search walks back from the end while the estimates get nearer."""
+        history = self.history
+        i = len(history) - 1
+        while i > 0 and abs(history[i - 1][0] - t) <= abs(history[i][0] - t):
+            i -= 1
+        return history[i][1]
 
 
 def _two_feet_fit(anchors: np.ndarray, feet_b: np.ndarray, gravity_base: np.ndarray) -> np.ndarray:
@@ -126,7 +131,8 @@ def _two_feet_fit(anchors: np.ndarray, feet_b: np.ndarray, gravity_base: np.ndar
 def _centred(R_W_base: np.ndarray, anchors: np.ndarray, feet_b: np.ndarray) -> np.ndarray:
     """``T_W_base`` with rotation ``R_W_base`` that puts the feet's centroid (base frame,
     ``(k, 3)``) on the anchors' centroid (``W``, ``(k, 3)``)."""
-    return geo.make_transform(R_W_base, anchors.mean(axis=0) - R_W_base @ feet_b.mean(axis=0))
+    k = len(anchors)  # centroids as sum / k: the same numbers as ``mean``, without its overhead
+    return geo.make_transform(R_W_base, anchors.sum(axis=0) / k - R_W_base @ (feet_b.sum(axis=0) / k))
 
 
 def task_in_world(T_W_base_at_stamp: np.ndarray, T_task_base: np.ndarray) -> np.ndarray:

@@ -36,7 +36,13 @@ def feet_frame(anchors: np.ndarray) -> tuple[np.ndarray, float]:
     front = 0.5 * (anchors[0, :2] + anchors[1, :2])
     rear = 0.5 * (anchors[2, :2] + anchors[3, :2])
     d = front - rear
-    return anchors[:, :2].mean(axis=0), float(np.arctan2(d[1], d[0]))
+    return anchors[:, :2].sum(axis=0) / 4, float(np.arctan2(d[1], d[0]))  # sum / 4: ``mean``'s numbers
+
+
+def frame_height(anchors: np.ndarray, feet_in_frame_height: float) -> float:
+    """z [m] in ``W`` of a gait's frame: the anchors' ``(4, 3)`` mean height less the default
+    feet's mean height in that frame (a gait keeps the latter, a constant)."""
+    return anchors[:, 2].sum() / 4 - feet_in_frame_height
 
 
 def planar_frame(centre: np.ndarray, yaw: float, z: float = 0.0) -> np.ndarray:
@@ -79,7 +85,9 @@ class CrawlGait:
         self.options = options
         #: the default pose in its feet frame: base (4, 4), feet (4, 3), CoM (3,)
         self.T_feet_base, self.feet_in_frame, self.com_in_frame = stance_in_feet_frame(T_floor_base, feet_floor, com_floor)
+        self._feet_in_frame_height = self.feet_in_frame[:, 2].mean()
         self.anchors = np.zeros((4, 3))
+        self._T_W_feet: tuple[bytes, np.ndarray] = (b"", np.eye(4))  # (anchors' bytes, T_W_feet of them)
         self.stance = np.ones(4, dtype=bool)  #: feet on the ground (for the base estimate)
         self.phase = "idle"  #: "idle", "shift" or "swing"
         self.leg = -1  #: leg being moved (index in FL, FR, RL, RR) or -1
@@ -110,9 +118,15 @@ class CrawlGait:
         """Centre ``(2,)`` [m] and yaw [rad] of the feet frame in ``W``."""
         return feet_frame(self.anchors)
 
-    def T_W_feet(self, anchors: np.ndarray | None = None) -> np.ndarray:
-        c, yaw = feet_frame(self.anchors if anchors is None else anchors)
-        return planar_frame(c, yaw, self.anchors[:, 2].mean() - self.feet_in_frame[:, 2].mean())
+    def T_W_feet(self) -> np.ndarray:
+        """The feet frame ``(4, 4)`` in ``W``, at :func:`frame_height` (read-only: it is kept
+        until the anchors change; the base and CoM references both ask for it every step)."""
+        key = self.anchors.tobytes()
+        if key != self._T_W_feet[0]:
+            T = planar_frame(*feet_frame(self.anchors), frame_height(self.anchors, self._feet_in_frame_height))
+            T.flags.writeable = False
+            self._T_W_feet = (key, T)
+        return self._T_W_feet[1]
 
     def base_reference(self) -> np.ndarray:
         """``T_W_base`` of the default stance over the current anchors (the base task's target)."""

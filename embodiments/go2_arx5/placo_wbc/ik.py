@@ -44,6 +44,7 @@ import placo
 
 from core.errors import SafetyError
 from embodiments.go2_arx5.embodiment import Go2Arx5
+from embodiments.go2_arx5.placo_wbc.collision_spheres import CollisionSpheres
 from embodiments.go2_arx5.placo_wbc.config import PlacoWbcOptions
 
 GRAVITY = 9.81  # m/s^2
@@ -123,6 +124,7 @@ class WholeBodyIK:
         self.tcp.configure("tcp", "soft", 1.0)
         self.tcp.position().configure("tcp_position", "soft", options.tcp_position_weight)
         self.tcp.orientation().configure("tcp_orientation", "soft", max(options.tcp_orientation_weight, 1e-9))
+        self._tcp_weight_scale = 1.0  # the scale the TCP weights are configured with
         self.base_xy = solver.add_position_task("base", np.zeros(3))
         self.base_xy.mask.set_axises("xy")
         self.base_xy.configure("base_xy", "soft", max(options.base_position_weight, 1e-12))
@@ -150,11 +152,14 @@ class WholeBodyIK:
         if options.com_dcm:  # future DCM = c + J dq (1 + 1 / (dt omega)) stays inside
             self.com.dcm = True
             self.com.omega = float(np.sqrt(GRAVITY / embodiment.nominal_base_height()))
-        if options.self_collision:
-            self.self_collision = solver.add_avoid_self_collisions_constraint()
+        if options.self_collision:  # owned here, not by the solver: it leaves and re-enters the QP
+            self.self_collision = placo.AvoidSelfCollisionsKinematicsConstraint()
             self.self_collision.self_collisions_margin = options.self_collision_margin_m
             self.self_collision.self_collisions_trigger = options.self_collision_trigger_m
             self.self_collision.configure("self_collisions", "hard", 1.0)
+            solver.add_constraint(self.self_collision)
+            self.collision_spheres = CollisionSpheres(self.robot)
+            self.self_collision_in_qp = True  #: whether the last solve's QP held the constraint
         self.relaxed_solves = 0  #: infeasible steps solved with the CoM / self-collision constraints soft
         self.com_centre = solver.add_com_task(np.zeros(3))
         self.com_centre.mask.set_axises("xy")
@@ -192,16 +197,19 @@ class WholeBodyIK:
         """Support polygon from the stance feet ``(k, 2)`` (k >= 3) in ``W``, which holds the
         CoM, and the CoM target ``com_xy`` ``(2,)`` it is pulled towards."""
         feet_xy = np.asarray(feet_xy, dtype=np.float64)
-        # placo keeps every polygon it is given: set it only when the stance changes
-        if self._polygon_xy is None or feet_xy.shape != self._polygon_xy.shape or not np.allclose(
-            feet_xy, self._polygon_xy, atol=1e-9
-        ):
+        # placo keeps every polygon it is given: set it only when the stance changes (within
+        # ``np.allclose(feet_xy, last, atol=1e-9)``'s tolerance, written out: it costs a tenth)
+        last = self._polygon_xy
+        if last is None or feet_xy.shape != last.shape or not (np.abs(feet_xy - last) <= 1e-9 + 1e-5 * np.abs(last)).all():
             self._polygon_xy = feet_xy.copy()
             self.com.polygon = clockwise(feet_xy)
         self.com_centre.target_world = np.array([com_xy[0], com_xy[1], 0.0])
 
     def set_tcp_weight_scale(self, scale: float) -> None:
         """Scale the TCP task weights (the gait lowers them while a foot is moved)."""
+        if scale == self._tcp_weight_scale:
+            return
+        self._tcp_weight_scale = scale
         o = self.options
         self.tcp.position().configure("tcp_position", "soft", o.tcp_position_weight * scale)
         self.tcp.orientation().configure("tcp_orientation", "soft", max(o.tcp_orientation_weight * scale, 1e-9))
@@ -223,6 +231,17 @@ class WholeBodyIK:
         if self.options.self_collision:
             self.self_collision.configure("self_collisions", priority, weight)
 
+    def _gate_self_collision(self) -> None:
+        """The self-collision constraint in this step's QP only when some pair may be nearer
+        than its trigger (:mod:`.collision_spheres`); otherwise it would add no row anyway."""
+        needed = not self.collision_spheres.clear_of(self.robot, self.options.self_collision_trigger_m)
+        if needed != self.self_collision_in_qp:
+            if needed:
+                self.solver.add_constraint(self.self_collision)
+            else:
+                self.solver.remove_constraint(self.self_collision)  # not solver-owned: not deleted
+            self.self_collision_in_qp = needed
+
     # --- solve --------------------------------------------------------------------------
 
     def solve(self) -> np.ndarray:
@@ -233,6 +252,8 @@ class WholeBodyIK:
         soft tasks (:attr:`relaxed_solves` counts these), so the step moves back inside them
         instead of freezing the robot where it is; only if that fails too is it an error."""
         q0 = self.q
+        if self.options.self_collision:
+            self._gate_self_collision()
         try:
             self.solver.solve(True)
         except RuntimeError:  # placo raises QPError (a RuntimeError) when infeasible
@@ -248,6 +269,6 @@ class WholeBodyIK:
             self.relaxed_solves += 1
         self.robot.update_kinematics()
         q = self.q
-        if not np.all(np.isfinite(q)):
+        if not np.isfinite(q).all():
             raise SafetyError("whole-body IK produced a non-finite configuration")
         return q

@@ -8,6 +8,8 @@ other holds end as soon as their cause is gone (a jumped target must come back w
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from core.values import OdometryReading, PreviewTargets, RobotState
@@ -16,9 +18,9 @@ from embodiments.go2_arx5.placo_wbc.config import PlacoWbcOptions
 
 def check_state(state: RobotState) -> str:
     for name in ("q", "qd", "gravity_base"):
-        if not np.all(np.isfinite(getattr(state, name))):
+        if not np.isfinite(getattr(state, name)).all():
             return f"robot state {name} is not finite"
-    if not np.isfinite(state.base_height):
+    if not math.isfinite(state.base_height):
         return "robot state base_height is not finite"
     return ""
 
@@ -26,8 +28,8 @@ def check_state(state: RobotState) -> str:
 def check_fallen(state: RobotState, options: PlacoWbcOptions, check_height: bool = True) -> str:
     if check_height and state.base_height < options.min_base_height_m:
         return f"fallen: base height {state.base_height:.3f} m < {options.min_base_height_m:.3f} m"
-    g = np.asarray(state.gravity_base, float)
-    tilt = float(np.arccos(np.clip(-g[2] / np.linalg.norm(g), -1.0, 1.0)))
+    gx, gy, gz = (float(v) for v in state.gravity_base)
+    tilt = math.acos(min(max(-gz / math.sqrt(gx * gx + gy * gy + gz * gz), -1.0), 1.0))
     if tilt > options.max_base_tilt_rad:
         return f"fallen: base tilt {np.degrees(tilt):.1f} deg > {np.degrees(options.max_base_tilt_rad):.1f} deg"
     return ""
@@ -36,7 +38,7 @@ def check_fallen(state: RobotState, options: PlacoWbcOptions, check_height: bool
 def check_odometry(odometry: OdometryReading) -> str:
     if not odometry.valid:
         return f"odometry invalid{': ' + odometry.reason if odometry.reason else ''}"
-    if not np.all(np.isfinite(odometry.T_task_base)):
+    if not np.isfinite(odometry.T_task_base).all():
         return "odometry pose is not finite"
     return ""
 
@@ -44,7 +46,7 @@ def check_odometry(odometry: OdometryReading) -> str:
 def check_preview(preview: PreviewTargets | None) -> str:
     if preview is None:
         return "no trajectory yet"
-    if not (np.all(np.isfinite(preview.T_task_tcp)) and np.all(np.isfinite(preview.gripper_width))):
+    if not (np.isfinite(preview.T_task_tcp).all() and np.isfinite(preview.gripper_width).all()):
         return "target is not finite (NaN or Inf)"
     return ""
 
@@ -52,7 +54,8 @@ def check_preview(preview: PreviewTargets | None) -> str:
 def check_jump(p_task: np.ndarray, last_p_task: np.ndarray | None, options: PlacoWbcOptions) -> str:
     if last_p_task is None:
         return ""
-    jump = float(np.linalg.norm(p_task - last_p_task))
+    d = p_task - last_p_task
+    jump = math.sqrt(d @ d)
     if jump > options.max_target_jump_m:
         return f"target jumped {jump:.3f} m > {options.max_target_jump_m:.3f} m"
     return ""

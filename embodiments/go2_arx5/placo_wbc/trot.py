@@ -44,7 +44,7 @@ import numpy as np
 
 from core import geometry as geo
 from embodiments.go2_arx5.placo_wbc.config import PlacoWbcOptions
-from embodiments.go2_arx5.placo_wbc.gait import feet_frame, planar_frame, stance_in_feet_frame
+from embodiments.go2_arx5.placo_wbc.gait import feet_frame, frame_height, planar_frame, stance_in_feet_frame
 
 PAIRS = ((0, 3), (1, 2))  # (FL, RR), (FR, RL)
 
@@ -58,6 +58,7 @@ class TrotGait:
         self.options = options
         #: the default pose in its feet frame: base (4, 4), feet (4, 3), CoM (3,)
         self.T_feet_base, self.feet_in_frame, self.com_in_frame = stance_in_feet_frame(T_floor_base, feet_floor, com_floor)
+        self._feet_in_frame_height = self.feet_in_frame[:, 2].mean()
         self.anchors = np.zeros((4, 3))
         self.stance = np.ones(4, dtype=bool)  #: feet on the ground (for the base estimate)
         self.phase = "idle"  #: "idle", "start", "swing" or "double_support"
@@ -94,7 +95,7 @@ class TrotGait:
         return self.body[:2].copy(), float(self.body[2])
 
     def _T_W_body(self, body: np.ndarray) -> np.ndarray:
-        return planar_frame(body[:2], float(body[2]), self.anchors[:, 2].mean() - self.feet_in_frame[:, 2].mean())
+        return planar_frame(body[:2], float(body[2]), frame_height(self.anchors, self._feet_in_frame_height))
 
     def base_reference(self) -> np.ndarray:
         """``T_W_base`` of the default stance in the body frame (the base task's target)."""

@@ -105,6 +105,19 @@ def test_static_feedforward_with_a_hand_force_balances_it_on_the_feet_and_only_t
     assert np.abs(tau[e.arm_joints] - tau0[e.arm_joints]).max() > 1.0  # the load does act on the arm
 
 
+def test_contact_force_solve_gives_numpys_numbers_and_names_a_singular_system():
+    """The statics' direct LAPACK solve returns exactly ``np.linalg.solve``'s result (the same
+    routine) and refuses a singular system with an error that says what it is."""
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        A = rng.normal(size=(6, 12))
+        M = (A * rng.uniform(0.1, 1.0, 12)) @ A.T
+        b = rng.normal(size=6) * 100.0
+        np.testing.assert_array_equal(statics._solve(M, b), np.linalg.solve(M, b))
+    with pytest.raises(np.linalg.LinAlgError, match="singular contact force system"):
+        statics._solve(np.ones((6, 6)), np.ones(6))
+
+
 def test_torques_are_clipped_to_the_published_limits():
     scene = floor_scene(Go2Arx5(Go2Arx5Options(motor_delay_s=0.0)))
     e = scene.embodiment

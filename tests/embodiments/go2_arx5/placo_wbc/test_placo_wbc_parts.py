@@ -271,6 +271,64 @@ def test_ik_keeps_the_hand_off_the_body(self_collision):
         assert clearance < 0.0
 
 
+wide_joint_configs = st.lists(st.floats(-1.2, 1.2), min_size=18, max_size=18).map(
+    lambda d: np.clip(E.default_joint_positions() + np.array(d), *E.joint_limits())
+)
+
+
+@settings(max_examples=40, deadline=None)
+@given(q_joints=wide_joint_configs)
+def test_collision_spheres_never_overstate_the_clearance(q_joints):
+    """For any joint angles (the arm swung up to 1.2 rad from the default, into the body too),
+    each pair's sphere bound is at most its exact distance (hpp-fcl's), and within the spheres'
+    looseness of it (a misplaced sphere would be off by more)."""
+    ik = WholeBodyIK(E, PlacoWbcOptions())  # the IK's robot: its collision pairs
+    ik.set_configuration(pm.configuration(E.standing_base_transform(), q_joints))
+    spheres = ik.collision_spheres
+    exact = {(d.objA, d.objB): d.min_distance for d in ik.robot.distances()}
+    pairs = [(p.first, p.second) for p in ik.robot.collision_model.collisionPairs]
+    exact = np.array([exact[p] for p in pairs])
+    bound = spheres.pair_clearances(ik.robot)
+    assert np.all(bound <= exact + 1e-9)
+    looseness = spheres.radii[spheres._a] + spheres.radii[spheres._b]  # the centres lie in their (symmetric) primitives
+    assert np.all(exact - bound <= looseness + 1e-9)
+
+
+def test_collision_spheres_clear_the_default_stance_and_cover_the_ik_pairs():
+    """Standing in the default pose the hand is provably clear of the trigger (so the IK's QP
+    runs without the distance queries), and the spheres bound exactly the IK's 66 pairs."""
+    ik, _ = _standing_ik(PlacoWbcOptions())
+    moving, obstacles = SELF_COLLISION_PAIRS
+    spheres = ik.collision_spheres
+    assert len(spheres._a) == len(ik.robot.collision_model.collisionPairs) == 66
+    assert set(spheres.frame_names) == {*moving, *obstacles}
+    assert spheres.clearance(ik.robot) > 0.1
+    assert spheres.clear_of(ik.robot, PlacoWbcOptions().self_collision_trigger_m)
+    ik.solve()
+    assert not ik.self_collision_in_qp
+
+
+def test_ik_with_the_collision_broad_phase_solves_the_same_steps():
+    """The hand driven onto the front right hip: the IK that leaves the self-collision
+    constraint out while the spheres are clear takes exactly the steps of one that keeps it in
+    the QP every step, and it does put the constraint back in once the hand comes near."""
+    options = PlacoWbcOptions(tcp_orientation_weight=0.3)
+    gated, _ = _standing_ik(options)
+    always, _ = _standing_ik(options)
+    always.collision_spheres.clear_of = lambda robot, distance_m: False
+    target = gated.frame("tcp")
+    target[:3, 3] = gated.frame("FR_hip")[:3, 3]
+    in_qp = []
+    for ik in (gated, always):
+        ik.set_tcp_target(target)
+    for _ in range(150):
+        q = gated.solve()
+        in_qp.append(gated.self_collision_in_qp)
+        np.testing.assert_array_equal(q, always.solve())
+    assert not in_qp[0] and in_qp[-1]  # clear at first, needed at the hip
+    assert _hand_clearance(gated.q) >= options.self_collision_margin_m - 1e-3
+
+
 @settings(max_examples=20, deadline=None)
 @given(force=vectors, arm=st.lists(st.floats(-1.0, 1.0), min_size=6, max_size=6).map(np.array))
 def test_hand_force_estimate_inverts_the_arm_statics(force, arm):
