@@ -40,6 +40,13 @@ def _as_array(x: np.ndarray, last: tuple[int, ...], name: str) -> np.ndarray:
 def quat_normalize(q: np.ndarray) -> np.ndarray:
     """Unit quaternion with a non-negative scalar part (one representative of ``q`` / ``-q``)."""
     q = _as_array(q, (4,), "quaternion")
+    if q.ndim == 1:  # one quaternion (the common case, 50 Hz control loops): the same sums on scalars
+        w, x, y, z = q
+        n = np.sqrt(w * w + x * x + y * y + z * z)
+        if n < _EPS:
+            raise GeometryError("cannot normalise a zero quaternion")
+        q = q / n
+        return -q if q[0] < 0.0 else q
     n = np.linalg.norm(q, axis=-1, keepdims=True)
     if np.any(n < _EPS):
         raise GeometryError("cannot normalise a zero quaternion")
@@ -154,6 +161,12 @@ def quat_slerp(q0: np.ndarray, q1: np.ndarray, alpha: np.ndarray | float) -> np.
 def rotvec_to_quat(v: np.ndarray) -> np.ndarray:
     """Quaternion of a rotation vector (axis * angle, rad)."""
     v = _as_array(v, (3,), "rotation vector")
+    if v.ndim == 1:  # one vector (the common case, 50 Hz control loops): the same arithmetic on scalars
+        a, b, c = v
+        angle = np.sqrt(a * a + b * b + c * c)
+        half = 0.5 * angle
+        k = 0.5 - angle**2 / 48.0 if angle < 1e-8 else np.sin(half) / angle
+        return quat_normalize(np.array([np.cos(half), a * k, b * k, c * k]))
     angle = np.linalg.norm(v, axis=-1, keepdims=True)
     half = 0.5 * angle
     # sin(half)/angle with its Taylor series near zero

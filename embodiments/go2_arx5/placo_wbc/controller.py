@@ -175,7 +175,7 @@ class PlacoWbc(Controller):
         t = state.t
         goal = self._base_goal(T_W_target) if goal_from_target and self.options.stepping else None
         feet_measured = None
-        if self._T_W_base_measured is not None:
+        if self._T_W_base_measured is not None and self.gait.uses_measured_feet:
             feet_measured = geo.transform_points(self._T_W_base_measured, self.leg_odometry.feet_base)
         feet_targets, polygon, com_target = self.gait.update(self.dt, goal, self.ik.com_world()[:2], feet_measured)
         self.ik.set_feet(feet_targets)

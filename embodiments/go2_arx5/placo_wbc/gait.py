@@ -87,7 +87,7 @@ class CrawlGait:
         self.T_feet_base, self.feet_in_frame, self.com_in_frame = stance_in_feet_frame(T_floor_base, feet_floor, com_floor)
         self._feet_in_frame_height = self.feet_in_frame[:, 2].mean()
         self.anchors = np.zeros((4, 3))
-        self._T_W_feet: tuple[bytes, np.ndarray] = (b"", np.eye(4))  # (anchors' bytes, T_W_feet of them)
+        self._frames: tuple[bytes, np.ndarray, np.ndarray] = (b"", np.eye(4), np.eye(4))  # anchors' bytes, T_W_feet, T_W_base
         self.stance = np.ones(4, dtype=bool)  #: feet on the ground (for the base estimate)
         self.phase = "idle"  #: "idle", "shift" or "swing"
         self.leg = -1  #: leg being moved (index in FL, FR, RL, RR) or -1
@@ -108,6 +108,8 @@ class CrawlGait:
 
     #: the crawl moves the body only with the feet: the CoM target never runs away
     speed = 0.0
+    #: :meth:`update` plans on its anchors alone (no measured feet needed)
+    uses_measured_feet = False
 
     @property
     def tcp_weight_scale(self) -> float:
@@ -119,18 +121,24 @@ class CrawlGait:
         return feet_frame(self.anchors)
 
     def T_W_feet(self) -> np.ndarray:
-        """The feet frame ``(4, 4)`` in ``W``, at :func:`frame_height` (read-only: it is kept
-        until the anchors change; the base and CoM references both ask for it every step)."""
-        key = self.anchors.tobytes()
-        if key != self._T_W_feet[0]:
-            T = planar_frame(*feet_frame(self.anchors), frame_height(self.anchors, self._feet_in_frame_height))
-            T.flags.writeable = False
-            self._T_W_feet = (key, T)
-        return self._T_W_feet[1]
+        """The feet frame ``(4, 4)`` in ``W``, at :func:`frame_height` (read-only)."""
+        return self._frames_now()[0]
 
     def base_reference(self) -> np.ndarray:
-        """``T_W_base`` of the default stance over the current anchors (the base task's target)."""
-        return self.T_W_feet() @ self.T_feet_base
+        """``T_W_base`` ``(4, 4)`` of the default stance over the current anchors (the base
+        task's target; read-only)."""
+        return self._frames_now()[1]
+
+    def _frames_now(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(T_W_feet, T_W_base)``, computed again only when the anchors have changed (the
+        base and CoM references ask for them every control step; they change with a foothold)."""
+        key = self.anchors.tobytes()
+        if key != self._frames[0]:
+            T_W_feet = planar_frame(*feet_frame(self.anchors), frame_height(self.anchors, self._feet_in_frame_height))
+            T_W_base = T_W_feet @ self.T_feet_base
+            T_W_feet.flags.writeable = T_W_base.flags.writeable = False
+            self._frames = (key, T_W_feet, T_W_base)
+        return self._frames[1], self._frames[2]
 
     def com_reference(self) -> np.ndarray:
         """CoM target ``(2,)`` in ``W``: where the default pose puts it over the four anchors, or

@@ -89,6 +89,8 @@ class TrotGait:
 
     #: the hand keeps its full weight while trotting
     tcp_weight_scale = 1.0
+    #: :meth:`update` re-anchors landed feet where the base estimate measures them
+    uses_measured_feet = True
 
     def frame(self) -> tuple[np.ndarray, float]:
         """Centre ``(2,)`` [m] and yaw [rad] of the body frame in ``W``."""
