@@ -246,7 +246,7 @@ class PlacoWbc(Controller):
                                               self.leg_joints)[0]  # fmt: skip
         self.last_hold_reason = reason if hold else ""
         lo, hi = self.embodiment.gripper_range
-        self._last = JointCommand(t, joints, velocity, torque, float(np.clip(self._gripper, lo, hi)), hold=hold)
+        self._last = JointCommand(t, joints, velocity, torque, min(max(self._gripper, lo), hi), hold=hold)
         return self._last
 
     def _hand_load(self, q: np.ndarray, measured: RobotState) -> tuple[int, np.ndarray] | None:

@@ -87,7 +87,8 @@ class CrawlGait:
         self.T_feet_base, self.feet_in_frame, self.com_in_frame = stance_in_feet_frame(T_floor_base, feet_floor, com_floor)
         self._feet_in_frame_height = self.feet_in_frame[:, 2].mean()
         self.anchors = np.zeros((4, 3))
-        self._frames: tuple[bytes, np.ndarray, np.ndarray] = (b"", np.eye(4), np.eye(4))  # anchors' bytes, T_W_feet, T_W_base
+        # anchors' bytes, then T_W_feet, T_W_base and the default pose's CoM (x, y) over them
+        self._frames: tuple[bytes, np.ndarray, np.ndarray, np.ndarray] = (b"", np.eye(4), np.eye(4), np.zeros(2))
         self.stance = np.ones(4, dtype=bool)  #: feet on the ground (for the base estimate)
         self.phase = "idle"  #: "idle", "shift" or "swing"
         self.leg = -1  #: leg being moved (index in FL, FR, RL, RR) or -1
@@ -129,23 +130,26 @@ class CrawlGait:
         task's target; read-only)."""
         return self._frames_now()[1]
 
-    def _frames_now(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(T_W_feet, T_W_base)``, computed again only when the anchors have changed (the
-        base and CoM references ask for them every control step; they change with a foothold)."""
+    def _frames_now(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(T_W_feet, T_W_base, com_xy)`` (read-only), computed again only when the anchors
+        have changed (the base and CoM references ask for them every control step; they change
+        with a foothold)."""
         key = self.anchors.tobytes()
         if key != self._frames[0]:
             T_W_feet = planar_frame(*feet_frame(self.anchors), frame_height(self.anchors, self._feet_in_frame_height))
             T_W_base = T_W_feet @ self.T_feet_base
-            T_W_feet.flags.writeable = T_W_base.flags.writeable = False
-            self._frames = (key, T_W_feet, T_W_base)
-        return self._frames[1], self._frames[2]
+            com_xy = geo.transform_points(T_W_feet, self.com_in_frame)[:2]
+            for a in (T_W_feet, T_W_base, com_xy):
+                a.flags.writeable = False
+            self._frames = (key, T_W_feet, T_W_base, com_xy)
+        return self._frames[1:]
 
     def com_reference(self) -> np.ndarray:
         """CoM target ``(2,)`` in ``W``: where the default pose puts it over the four anchors, or
         the centroid of the three stance feet while a leg is being moved."""
         if self.phase != "idle":
             return np.delete(self.anchors[:, :2], self.leg, axis=0).mean(axis=0)
-        return geo.transform_points(self.T_W_feet(), self.com_in_frame)[:2]
+        return self._frames_now()[2].copy()
 
     def update(
         self, dt: float, goal: tuple[float, float, float] | None, com_xy: np.ndarray, feet_measured: np.ndarray | None = None
