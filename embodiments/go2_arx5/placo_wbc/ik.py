@@ -22,7 +22,9 @@ base position, base quaternion **xyzw**, 18 joints in the controller order); eac
   ``velocity_limit_scale`` of the ARX5 hardware limits; legs: ``leg_velocity_limit_rad_s``);
 * with ``self_collision``, a **hard** constraint keeping the gripper and ``link6`` at least
   ``self_collision_margin_m`` from the trunk and the front legs (:data:`SELF_COLLISION_PAIRS`,
-  the description's primitives; rows enter the QP below ``self_collision_trigger_m``).
+  the description's primitives; rows enter the QP below ``self_collision_trigger_m``). While
+  bounding spheres prove every pair beyond that distance (:mod:`.collision_spheres`), the
+  constraint stays out of the QP, which is then the same QP without its distance queries.
 
 An infeasible QP is solved again with the CoM and self-collision constraints soft (a
 configuration pushed outside them moves back instead of freezing); if that fails too it raises
