@@ -49,6 +49,30 @@ def _solve(M: np.ndarray, b: np.ndarray) -> np.ndarray:
     return x
 
 
+def _least_squares(M: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The minimum-norm least-squares ``x`` of ``M x = b`` for a small ``M`` ``(m, n)``:
+    LAPACK's ``gelsd`` with ``np.linalg.lstsq``'s default cut-off (``eps * max(m, n)``), called
+    directly (the same numbers, without the wrapper's cost)."""
+    m, n = M.shape
+    cond = np.finfo(np.float64).eps * max(m, n)
+    lwork, iwork = _gelsd_workspace(m, n, cond)
+    if m < n:  # gelsd takes (and returns x in) a right-hand side of max(m, n) rows
+        b = np.concatenate([b, np.zeros(n - m)])
+    x, _, _, info = lapack.dgelsd(M, b, lwork, iwork, cond)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"contact force least squares did not converge (LAPACK gelsd info {info})")
+    return x[:n]
+
+
+@functools.lru_cache(maxsize=8)
+def _gelsd_workspace(m: int, n: int, cond: float) -> tuple[int, int]:
+    """LAPACK ``gelsd``'s workspace sizes for an ``(m, n)`` system with one right-hand side."""
+    lwork, iwork, info = lapack.dgelsd_lwork(m, n, 1, cond)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"LAPACK gelsd workspace query failed (info {info})")
+    return int(lwork), int(iwork)
+
+
 @functools.lru_cache(maxsize=8)
 def _inverse_force_weights(k: int) -> np.ndarray:
     """``(3k,)`` read-only: the inverse weights of the ``k`` foot forces' x, y, z components."""
@@ -84,7 +108,7 @@ def standing_torques(
     else:  # the moment about the feet's line is out of reach: least squares, force rows held exactly
         w_half = np.sqrt(w_inv)
         rows = np.array([FORCE_ROW_WEIGHT] * 3 + [1.0] * 3)
-        f = w_half * np.linalg.lstsq(rows[:, None] * A * w_half, rows * g[:NV_BASE], rcond=None)[0]
+        f = w_half * _least_squares(rows[:, None] * A * w_half, rows * g[:NV_BASE])
     tau = g[NV_BASE:] - Jc[:, NV_BASE:].T @ f
     if external is not None and external_joints is not None:
         others = np.ones(len(tau), dtype=bool)

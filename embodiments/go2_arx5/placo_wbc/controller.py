@@ -91,6 +91,8 @@ class PlacoWbc(Controller):
         gait = TrotGait if o.gait == "trot" else CrawlGait
         self.gait = gait(o, T_floor_base, feet_floor, com_floor)
         self.nominal_height = float(T_floor_base[2, 3])
+        #: where the base goal puts the target: ``reach_x_m`` ahead of the default base, feet frame
+        self._reach_in_feet_frame = self.gait.T_feet_base[:2, 3] + np.array([o.reach_x_m, 0.0])
         self.last_hold_reason = ""  #: why the last command was a hold ("" while tracking)
         self._last: JointCommand | None = None
         self._reset_episode()
@@ -212,7 +214,7 @@ class PlacoWbc(Controller):
         c, yaw = self.gait.frame()
         T_feet = planar_frame(c, yaw)
         p = geo.transform_points(geo.invert_transform(T_feet), T_W_target[:3, 3])
-        reach = self.gait.T_feet_base[:2, 3] + np.array([o.reach_x_m, 0.0])
+        reach = self._reach_in_feet_frame
         d = p[:2] - self.gait.T_feet_base[:2, 3]  # from the base to the target, feet frame
         bearing = float(np.arctan2(d[1], d[0]))
         # standing, the body turns only for a large bearing; walking, it keeps facing a target that is

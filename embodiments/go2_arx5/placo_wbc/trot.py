@@ -178,7 +178,7 @@ class TrotGait:
         n = float(np.hypot(wanted[0], wanted[1]))
         if n > o.trot_max_speed_m_s:
             wanted[:2] *= o.trot_max_speed_m_s / n
-        wanted[2] = float(np.clip(wanted[2], -o.trot_max_yaw_rate_rad_s, o.trot_max_yaw_rate_rad_s))
+        wanted[2] = min(max(float(wanted[2]), -o.trot_max_yaw_rate_rad_s), o.trot_max_yaw_rate_rad_s)
         self.velocity = self.velocity + np.clip(
             wanted - self.velocity, -o.trot_max_acceleration_m_s2 * dt, o.trot_max_acceleration_m_s2 * dt
         )

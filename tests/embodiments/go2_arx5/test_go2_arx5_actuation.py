@@ -118,6 +118,18 @@ def test_contact_force_solve_gives_numpys_numbers_and_names_a_singular_system():
         statics._solve(np.ones((6, 6)), np.ones(6))
 
 
+@pytest.mark.parametrize("shape", [(6, 6), (6, 3), (3, 6)])
+def test_contact_force_least_squares_gives_numpys_numbers(shape):
+    """The two-feet statics' direct LAPACK least squares returns exactly ``np.linalg.lstsq``'s
+    minimum-norm solution (same routine and cut-off), rank-deficient systems included."""
+    rng = np.random.default_rng(1)
+    for _ in range(100):
+        M = rng.normal(size=shape) * np.array([1e6] * 3 + [1.0] * (shape[0] - 3))[:, None]
+        M[-1] = 0.3 * M[0] + 0.7 * M[1] if shape[0] > 3 else M[-1]  # rank-deficient, as on two feet
+        b = rng.normal(size=shape[0]) * 100.0
+        np.testing.assert_array_equal(statics._least_squares(M, b), np.linalg.lstsq(M, b, rcond=None)[0])
+
+
 def test_torques_are_clipped_to_the_published_limits():
     scene = floor_scene(Go2Arx5(Go2Arx5Options(motor_delay_s=0.0)))
     e = scene.embodiment
