@@ -22,6 +22,8 @@ def check_state(state: RobotState) -> str:
             return f"robot state {name} is not finite"
     if not math.isfinite(state.base_height):
         return "robot state base_height is not finite"
+    if not np.any(state.gravity_base):
+        return "robot state gravity_base is zero (no IMU reading); expected the gravity direction"
     return ""
 
 

@@ -111,16 +111,21 @@ def test_a_fall_latches_a_damped_hold_until_reset():
     assert fresh.last_hold_reason.startswith("fallen: base tilt")
 
 
-def test_non_finite_state_repeats_the_last_command():
+@pytest.mark.parametrize(
+    ("field", "value", "reason"),
+    [("q", np.nan, "q is not finite"), ("gravity_base", np.inf, "gravity_base is not finite"),
+     ("gravity_base", 0.0, "gravity_base is zero")],
+)  # fmt: skip
+def test_non_finite_or_missing_state_repeats_the_last_command(field, value, reason):
     scene = floor_scene()
     controller = PlacoWbc(embodiment=scene.embodiment)
     state = scene.actuator.read_state(0.0)
     controller.reset(state)
     odo = ground_truth_odometry(scene, 0.0)
     first = controller.step(state, odo, None)
-    bad = dataclasses.replace(state, t=0.02, q=np.full_like(state.q, np.nan))
+    bad = dataclasses.replace(state, t=0.02, **{field: np.full_like(getattr(state, field), value)})
     cmd = controller.step(bad, odo, None)
-    assert cmd.hold and "not finite" in controller.last_hold_reason
+    assert cmd.hold and reason in controller.last_hold_reason
     np.testing.assert_allclose(cmd.position, first.position)
 
 
