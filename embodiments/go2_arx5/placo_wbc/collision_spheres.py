@@ -25,6 +25,7 @@ up the margin.
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import placo
 
 #: added to the trigger before a pair counts as clear [m]: covers the exact distance's own
@@ -39,24 +40,21 @@ class CollisionSpheres:
     def __init__(self, robot: placo.RobotWrapper) -> None:
         model, geometries = robot.model, robot.collision_model
         pairs = [(p.first, p.second) for p in geometries.collisionPairs]
-        used = sorted({g for pair in pairs for g in pair})
+        spheres = {g: _bounding_sphere(geometries.geometryObjects[g]) for g in sorted({g for pair in pairs for g in pair})}
         by_joint: dict[int, list[int]] = {}
-        for g in used:
+        for g in spheres:
             by_joint.setdefault(geometries.geometryObjects[g].parentJoint, []).append(g)
         width = max(len(gs) for gs in by_joint.values())
         frames, slot = [], {}
         centres = np.zeros((len(by_joint), 3, width))  # per joint's frame, padded with zeros
         radii = np.zeros(len(by_joint) * width)
         for j, gs in enumerate(by_joint.values()):
-            frame = model.frames[geometries.geometryObjects[gs[0]].parentFrame]
+            frame = model.frames[geometries.geometryObjects[gs[0]].parentFrame]  # a frame on joint j
             frames.append(frame.name)
             for k, g in enumerate(gs):
-                obj = geometries.geometryObjects[g]
-                obj.geometry.computeLocalAABB()
-                # the geometry sits in its parent joint's frame, and so does the chosen frame
-                centre_joint = obj.placement.act(np.asarray(obj.geometry.aabb_center, dtype=np.float64))
+                centre_joint, radius = spheres[g]
                 centres[j, :, k] = frame.placement.actInv(centre_joint)
-                radii[j * width + k] = float(obj.geometry.aabb_radius)
+                radii[j * width + k] = radius
                 slot[g] = j * width + k
         self.frame_names = tuple(frames)  #: one frame per joint carrying geometry
         self._centres = centres
@@ -64,7 +62,10 @@ class CollisionSpheres:
         self._b = np.array([slot[b] for _, b in pairs])
         self.radii = radii[self._a], radii[self._b]  #: ``((pairs,), (pairs,))`` [m]: each pair's two radii
         self._radius_sums = self.radii[0] + self.radii[1]
-        self.levers = _levers(model, geometries, used)  #: ``(nq,)`` [m] per configuration entry
+        #: ``(nq,)`` [m] per configuration entry (module docstring), or None when a joint between
+        #: the base and a sphere is not a single revolute or prismatic one (then no bound is
+        #: carried over: the spheres are placed at every check)
+        self.levers = _levers(model, spheres, geometries)
         self._last: tuple[np.ndarray, float] | None = None  # (q (nq,), clearance [m]) of the last placement
 
     def pair_clearances(self, robot: placo.RobotWrapper) -> np.ndarray:
@@ -87,7 +88,7 @@ class CollisionSpheres:
         fresh one, which is then carried on."""
         q = np.array(robot.state.q, dtype=np.float64)  # a copy: placo's state.q is a view of its memory
         needed = distance_m + CLEARANCE_SLACK_M
-        if self._last is not None:
+        if self._last is not None and self.levers is not None:
             q_last, clearance = self._last
             if clearance - float(np.abs(q - q_last) @ self.levers) >= needed:
                 return True
@@ -96,20 +97,43 @@ class CollisionSpheres:
         return clearance >= needed
 
 
-def _levers(model: object, geometries: object, used: list[int]) -> np.ndarray:
-    """``(nq,)`` [m]: for each single-dof joint's configuration entry, the farthest any sphere
-    it carries can be from it (offsets of the joints between plus the sphere's centre offset and
-    radius, whatever their angles); 0 for the free-flyer's entries and joints carrying none."""
+def _bounding_sphere(obj: pin.GeometryObject) -> tuple[np.ndarray, float]:
+    """``(centre (3,) [m] in the parent joint's frame, radius [m])`` of the sphere round the
+    geometry's local axis-aligned box."""
+    obj.geometry.computeLocalAABB()
+    centre = obj.placement.act(np.asarray(obj.geometry.aabb_center, dtype=np.float64))
+    return centre, float(obj.geometry.aabb_radius)
+
+
+def _levers(model: pin.Model, spheres: dict[int, tuple[np.ndarray, float]], geometries: pin.GeometryModel) -> np.ndarray | None:
+    """``(nq,)`` [m]: for each single-dof joint's configuration entry, how far a point it
+    carries moves per unit of that entry: for a revolute joint the farthest any sphere it
+    carries can be from it (the offsets of the joints between, plus the sphere's centre offset
+    and radius, whatever their angles), for a prismatic one 1; 0 for joints carrying no sphere
+    and for a free-flyer at the root that carries them all (it moves both sides of every pair
+    alike). None when another kind of joint lies between the world and a sphere."""
+    chains = {g: _chain(model, geometries.geometryObjects[g].parentJoint) for g in spheres}
+    roots = {chain[-1] for chain in chains.values()}
+    shared_free_flyer = len(roots) == 1 and model.joints[next(iter(roots))].shortname() == "JointModelFreeFlyer"
     levers = np.zeros(model.nq)
-    for g in used:
-        obj = geometries.geometryObjects[g]
-        obj.geometry.computeLocalAABB()
-        centre = obj.placement.act(np.asarray(obj.geometry.aabb_center, dtype=np.float64))
-        reach = float(np.linalg.norm(centre)) + float(obj.geometry.aabb_radius)  # from its own joint
-        k = obj.parentJoint
-        while k > 0:
-            if model.nqs[k] == 1:
-                levers[model.idx_qs[k]] = max(levers[model.idx_qs[k]], reach)
+    for g, (centre, radius) in spheres.items():
+        reach = float(np.linalg.norm(centre)) + radius  # from the sphere's own joint
+        for k in chains[g]:
+            if shared_free_flyer and k in roots:
+                break
+            kind = model.joints[k].shortname()
+            if model.nqs[k] != 1 or not kind.startswith(("JointModelR", "JointModelP")):
+                return None
+            lever = 1.0 if kind.startswith("JointModelP") else reach
+            levers[model.idx_qs[k]] = max(levers[model.idx_qs[k]], lever)
             reach += float(np.linalg.norm(model.jointPlacements[k].translation))  # to the joint's parent
-            k = model.parents[k]
     return levers
+
+
+def _chain(model: pin.Model, joint: int) -> list[int]:
+    """The joints from ``joint`` up to the world's child, in that order (``(joint, ..., root)``)."""
+    chain = []
+    while joint > 0:
+        chain.append(joint)
+        joint = model.parents[joint]
+    return chain

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from core import geometry as geo
 from embodiments.go2_arx5 import pinocchio_model as pm
 from embodiments.go2_arx5.embodiment import Go2Arx5
+from embodiments.go2_arx5.placo_wbc.collision_spheres import _bounding_sphere
 from embodiments.go2_arx5.placo_wbc.config import PlacoWbcOptions
 from embodiments.go2_arx5.placo_wbc.estimator import LegOdometry, level_rotation, task_in_world
 from embodiments.go2_arx5.placo_wbc.gait import feet_frame
@@ -292,6 +293,31 @@ def test_collision_spheres_never_overstate_the_clearance(q_joints):
     assert np.all(bound <= exact + 1e-9)
     looseness = spheres.radii[0] + spheres.radii[1]  # the centres lie in their (symmetric) primitives
     assert np.all(exact - bound <= looseness + 1e-9)
+
+
+@settings(max_examples=20, deadline=None)
+@given(q_joints=wide_joint_configs)
+def test_collision_sphere_levers_bound_how_far_a_joint_moves_the_spheres(q_joints):
+    """In any configuration each sphere's farthest point is within its joints' levers of each
+    joint between it and the trunk (so turning a joint by dq moves it at most |dq| lever);
+    the rear legs and the base carry no lever."""
+    ik = WholeBodyIK(E, PlacoWbcOptions())
+    model, geometries = ik.robot.model, ik.robot.collision_model
+    data = model.createData()
+    pin.forwardKinematics(model, data, pm.configuration(E.standing_base_transform(), q_joints))
+    levers = ik.collision_spheres.levers
+    checked = set()
+    for g in {g for p in geometries.collisionPairs for g in (p.first, p.second)}:
+        obj = geometries.geometryObjects[g]
+        centre, radius = _bounding_sphere(obj)
+        centre_world = data.oMi[obj.parentJoint].act(centre)
+        k = obj.parentJoint
+        while model.parents[k] > 0:
+            assert np.linalg.norm(centre_world - data.oMi[k].translation) + radius <= levers[model.idx_qs[k]] + 1e-12
+            checked.add(model.names[k])
+            k = model.parents[k]
+    assert len(checked) == 12  # the arm's 6 and the front legs' 6
+    assert not np.any(levers[:7]) and not np.any(levers[[model.idx_qs[model.getJointId(n)] for n in E.joint_names[6:12]]])
 
 
 def test_collision_spheres_clear_the_default_stance_and_cover_the_ik_pairs():
