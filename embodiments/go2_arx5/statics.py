@@ -74,11 +74,19 @@ def _gelsd_workspace(m: int, n: int, cond: float) -> tuple[int, int]:
 
 
 @functools.lru_cache(maxsize=8)
-def _inverse_force_weights(k: int) -> np.ndarray:
-    """``(3k,)`` read-only: the inverse weights of the ``k`` foot forces' x, y, z components."""
+def _inverse_force_weights(k: int, root: bool = False) -> np.ndarray:
+    """``(3k,)`` read-only: the inverse weights of the ``k`` foot forces' x, y, z components
+    (with ``root``, their square roots)."""
     w = np.tile([1.0 / HORIZONTAL_WEIGHT, 1.0 / HORIZONTAL_WEIGHT, 1.0], k)
+    if root:
+        w = np.sqrt(w)
     w.flags.writeable = False
     return w
+
+
+#: the two-feet least squares' row weights: the three force rows, then the three moment rows
+_ROW_WEIGHTS = np.array([FORCE_ROW_WEIGHT] * 3 + [1.0] * 3)
+_ROW_WEIGHTS.flags.writeable = False
 
 
 def standing_torques(
@@ -106,9 +114,8 @@ def standing_torques(
     if len(frame_ids) >= 3:  # least norm in the weighted metric
         f = w_inv * (A.T @ _solve((A * w_inv) @ A.T, g[:NV_BASE]))
     else:  # the moment about the feet's line is out of reach: least squares, force rows held exactly
-        w_half = np.sqrt(w_inv)
-        rows = np.array([FORCE_ROW_WEIGHT] * 3 + [1.0] * 3)
-        f = w_half * _least_squares(rows[:, None] * A * w_half, rows * g[:NV_BASE])
+        w_half = _inverse_force_weights(len(frame_ids), root=True)
+        f = w_half * _least_squares(_ROW_WEIGHTS[:, None] * A * w_half, _ROW_WEIGHTS * g[:NV_BASE])
     tau = g[NV_BASE:] - Jc[:, NV_BASE:].T @ f
     if external is not None and external_joints is not None:
         others = np.ones(len(tau), dtype=bool)
