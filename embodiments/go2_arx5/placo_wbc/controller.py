@@ -269,11 +269,10 @@ class PlacoWbc(Controller):
         arm = self.embodiment.arm_joints
         if not frozen:
             error = joints[arm] - q_measured[arm]
-            limit = o.arm_integral_limit_rad  # np.minimum / np.maximum: np.clip's numbers, for less
-            self._arm_integral = np.minimum(np.maximum(self._arm_integral + o.arm_integral_gain_1_s * self.dt * error,
-                                                       -limit), limit)  # fmt: skip
+            self._arm_integral = np.clip(self._arm_integral + o.arm_integral_gain_1_s * self.dt * error,
+                                         -o.arm_integral_limit_rad, o.arm_integral_limit_rad)  # fmt: skip
         out = joints.copy()
-        out[arm] = np.minimum(np.maximum(joints[arm] + self._arm_integral, self.lower[arm]), self.upper[arm])
+        out[arm] = np.clip(joints[arm] + self._arm_integral, self.lower[arm], self.upper[arm])
         return out
 
     def _repeat_last(self, t: float, reason: str) -> JointCommand:

@@ -179,8 +179,9 @@ class TrotGait:
         if n > o.trot_max_speed_m_s:
             wanted[:2] *= o.trot_max_speed_m_s / n
         wanted[2] = min(max(float(wanted[2]), -o.trot_max_yaw_rate_rad_s), o.trot_max_yaw_rate_rad_s)
-        step = o.trot_max_acceleration_m_s2 * dt  # np.minimum / np.maximum: np.clip's numbers, for less
-        self.velocity = self.velocity + np.minimum(np.maximum(wanted - self.velocity, -step), step)
+        self.velocity = self.velocity + np.clip(
+            wanted - self.velocity, -o.trot_max_acceleration_m_s2 * dt, o.trot_max_acceleration_m_s2 * dt
+        )
 
     def _footholds(self, time_to_touchdown: float) -> np.ndarray:
         """Footholds ``(4, 3)`` of Raibert's rule (module docstring) for a touchdown in
