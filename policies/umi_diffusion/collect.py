@@ -3,8 +3,10 @@
 Each episode of a run config (normally the ``scripted`` expert on the hand-held ``umi_gripper``,
 as a person would collect UMI data) runs through the real runtime while a step hook records,
 at the UMI camera rate (59.94 fps by default), the wrist-camera image, the true TCP pose in the
-task frame (UMI gets it from SLAM) and the gripper width, and by default the demonstrator's
-command at that frame (:mod:`.expert_commands`). Only successful episodes are kept
+task frame (UMI gets it from SLAM) and the gripper width, by default the demonstrator's
+command at that frame (:mod:`.expert_commands`), and the simulator's object poses (the task's
+``privileged_state`` entries that are ``(4, 4)`` poses; UMI's readers ignore them, encoder
+pre-training may use them as targets). Only successful episodes are kept
 (``--keep-failures`` keeps all). The result is written with
 :class:`policies.umi_diffusion.dataset.DatasetWriter`, one episode at a time (an
 interrupted collection keeps the episodes it finished).
@@ -54,6 +56,7 @@ class DemoRecorder:
         self.images: list[np.ndarray] = []
         self.poses: list[np.ndarray] = []
         self.widths: list[float] = []
+        self.object_poses: dict[str, list[np.ndarray]] = {}
 
     def __call__(self, episode: Episode) -> None:
         t = episode.data.time
@@ -64,6 +67,10 @@ class DemoRecorder:
         self.images.append(self.renderer.render().copy())
         self.poses.append(episode.true_T_task_tcp())
         self.widths.append(episode.actuator.gripper_width())
+        state = episode.parts.task.privileged_state(episode.model, episode.data)
+        for name, value in state.items():
+            if np.shape(value) == (4, 4):
+                self.object_poses.setdefault(name, []).append(np.array(value, dtype=np.float64))
         if self.commands is not None:
             T, w = self.commands.command(t)
             self.commanded_poses.append(T)
@@ -78,6 +85,8 @@ class DemoRecorder:
         if self.commands is not None:
             out["commanded_T_task_tcp"] = np.stack(self.commanded_poses)
             out["commanded_gripper_width"] = np.array(self.commanded_widths)
+        if self.object_poses:
+            out["object_poses"] = {name: np.stack(v) for name, v in self.object_poses.items()}
         return out
 
     def close(self) -> None:

@@ -18,6 +18,12 @@ them), where the demonstrator commanded the TCP at each frame::
     data/commanded_eef_rot_axis_angle (N, 3)    float32, commanded TCP rotation vector [rad]
     data/commanded_gripper_width  (N, 1)        float32, commanded finger opening [m]
 
+Optional simulator object poses (``mobilize collect``; ground truth, for encoder pre-training
+targets only, see :mod:`.pretrain`), for each pose ``NAME`` of the task's privileged state::
+
+    data/object_NAME_pos          (N, 3)        float32, object position [m], task frame
+    data/object_NAME_rot_axis_angle (N, 3)      float32, object rotation vector [rad], task frame
+
 Frames are at UMI's camera rate (59.94 fps; a simulated dataset may use any rate, then the
 checkpoint's ``dt`` is ``down_sample_steps / 59.94`` s by convention and the sim should record
 at 59.94 fps to match). UMI compresses images with JPEG-XL (``imagecodecs``); here every array
@@ -60,6 +66,7 @@ DATA_KEYS = (
     "robot0_demo_end_pose",
 )
 COMMAND_KEYS = ("commanded_eef_pos", "commanded_eef_rot_axis_angle", "commanded_gripper_width")
+OBJECT_PREFIX, OBJECT_POS, OBJECT_ROT = "object_", "_pos", "_rot_axis_angle"
 #: lossless compressor used for every array (JPEG-XL in UMI; see the module docstring)
 COMPRESSOR = Blosc(cname="zstd", clevel=5, shuffle=Blosc.SHUFFLE)
 
@@ -82,6 +89,10 @@ def _episode_columns(ep: dict[str, np.ndarray], commanded: bool) -> dict[str, np
         cols["commanded_eef_pos"] = C[:, :3, 3]
         cols["commanded_eef_rot_axis_angle"] = geo.matrix_to_rotvec(C[:, :3, :3])
         cols["commanded_gripper_width"] = np.asarray(ep["commanded_gripper_width"]).reshape(-1, 1)
+    for name, poses in ep.get("object_poses", {}).items():
+        P = np.asarray(poses, dtype=np.float64)
+        cols[OBJECT_PREFIX + name + OBJECT_POS] = P[:, :3, 3]
+        cols[OBJECT_PREFIX + name + OBJECT_ROT] = geo.matrix_to_rotvec(P[:, :3, :3])
     return {k: (v if k == "camera0_rgb" else v.astype(np.float32)) for k, v in cols.items()}
 
 
@@ -104,6 +115,7 @@ class DatasetWriter:
         self._data = self._root.create_group("data")
         self._ends: list[int] = []
         self.commanded: bool | None = None
+        self.objects: tuple[str, ...] | None = None
 
     def __enter__(self) -> DatasetWriter:
         return self
@@ -124,6 +136,11 @@ class DatasetWriter:
             self.commanded = commanded
         elif commanded != self.commanded:
             raise ValueError("either every episode has the expert's commands or none does")
+        objects = tuple(sorted(ep.get("object_poses", {})))
+        if self.objects is None:
+            self.objects = objects
+        elif objects != self.objects:
+            raise ValueError(f"every episode must have the same object poses: {self.objects} first, then {objects}")
         for key, arr in _episode_columns(ep, commanded).items():
             if key in self._data:
                 self._data[key].append(arr)
@@ -177,6 +194,8 @@ class UmiDataset:
     #: the expert's commands (see the module docstring), ``(N, 4, 4)`` and ``(N,)``, or None
     commanded_T_task_tcp: np.ndarray | None = None
     commanded_gripper_width: np.ndarray | None = None
+    #: the simulator's object poses (see the module docstring), ``{name: (N, 4, 4)}``, task frame
+    object_poses: dict[str, np.ndarray] | None = None
 
     def __len__(self) -> int:
         return int(self.episode_ends[-1]) if len(self.episode_ends) else 0
@@ -224,12 +243,24 @@ def open_dataset(path: str | os.PathLike) -> UmiDataset:
                 d["commanded_eef_pos"][:].astype(np.float64),
             )
             out.commanded_gripper_width = d["commanded_gripper_width"][:].astype(np.float64).reshape(-1)
+        names = sorted(k[len(OBJECT_PREFIX):-len(OBJECT_POS)] for k in d.array_keys()
+                       if k.startswith(OBJECT_PREFIX) and k.endswith(OBJECT_POS))  # fmt: skip
+        if names:
+            out.object_poses = {}
+            for name in names:
+                rot = OBJECT_PREFIX + name + OBJECT_ROT
+                if rot not in d:
+                    raise CheckpointError(f"dataset {path} has data/{OBJECT_PREFIX}{name}{OBJECT_POS} but lacks data/{rot}")
+                out.object_poses[name] = geo.make_transform(geo.rotvec_to_matrix(d[rot][:].astype(np.float64)),
+                                                            d[OBJECT_PREFIX + name + OBJECT_POS][:].astype(np.float64))
     finally:
         store.close()
     n = len(out)
     columns = {"camera0_rgb": out.images, "robot0_eef_pos": out.T_task_tcp, "robot0_gripper_width": out.gripper_width}
     if out.commanded_T_task_tcp is not None:
         columns.update(commanded_eef_pos=out.commanded_T_task_tcp, commanded_gripper_width=out.commanded_gripper_width)
+    for name, arr in (out.object_poses or {}).items():
+        columns[OBJECT_PREFIX + name + OBJECT_POS] = arr
     for name, arr in columns.items():
         if len(arr) != n:
             raise CheckpointError(f"dataset {path}: data/{name} has {len(arr)} frames, meta/episode_ends says {n}")
@@ -248,6 +279,8 @@ def concatenate(datasets: list[UmiDataset]) -> UmiDataset:
         raise CheckpointError(f"datasets have different image shapes {sorted(sizes)}; collect them with one --image-size")
     offsets = np.cumsum([0] + [len(d) for d in datasets[:-1]])
     commanded = all(d.commanded_T_task_tcp is not None for d in datasets)
+    names = set.intersection(*(set(d.object_poses or {}) for d in datasets))
+    objects = {n: np.concatenate([d.object_poses[n] for d in datasets]) for n in sorted(names)} or None
     return UmiDataset(
         episode_ends=np.concatenate([d.episode_ends + o for d, o in zip(datasets, offsets)]),
         images=np.concatenate([d.images for d in datasets]),
@@ -256,6 +289,7 @@ def concatenate(datasets: list[UmiDataset]) -> UmiDataset:
         T_task_start=np.concatenate([d.T_task_start for d in datasets]),
         commanded_T_task_tcp=np.concatenate([d.commanded_T_task_tcp for d in datasets]) if commanded else None,
         commanded_gripper_width=np.concatenate([d.commanded_gripper_width for d in datasets]) if commanded else None,
+        object_poses=objects,
     )
 
 

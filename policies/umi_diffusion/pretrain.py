@@ -18,6 +18,11 @@ UMI's: features that say where things are. Two stages (``mobilize train-policy
    opens) and the action chunk's positions, all expressed in the frame's TCP frame and
    standardised per dimension (``--encoder-pretrain-rotations``: also the key poses' and the
    action steps' rotations, for the handle's direction). No simulator state is used, so any UMI-layout dataset works.
+   With ``objects`` (``--encoder-pretrain-objects cup_pose,saucer_pose:position``) the
+   simulator's object poses that ``mobilize collect`` records are targets too, in the frame's
+   TCP frame: each named object's position, and its rotation (rot6d) unless the name ends in
+   ``:position`` (an object round about its axis, whose yaw no image shows). The deployed
+   policy never sees them; they only tell the encoder what to look for.
    The head is discarded.
 2. The encoder is frozen. :func:`cached_features` runs it once over every frame with the
    inference-time ``"deterministic"`` transform (centre crop + resize, no colour jitter);
@@ -93,14 +98,43 @@ def episode_key_poses(ds: UmiDataset) -> np.ndarray:
     return out
 
 
+def parse_objects(spec: str | None) -> tuple[tuple[str, bool], ...]:
+    """``"cup_pose,saucer_pose:position"`` -> ``(("cup_pose", True), ("saucer_pose", False))``:
+    the object poses used as pre-training targets and whether their rotations are."""
+    out = []
+    for item in (spec or "").split(","):
+        item = item.strip()
+        if not item:
+            continue
+        name, _, part = item.partition(":")
+        if part not in ("", "position"):
+            raise ConfigError(f"object target {item!r}: the part after ':' can only be 'position'")
+        out.append((name, part == ""))
+    return tuple(out)
+
+
+def check_objects(ds: UmiDataset, objects: tuple[tuple[str, bool], ...]) -> None:
+    """A clear error when the dataset lacks an object pose ``objects`` names."""
+    have = sorted(ds.object_poses or {})
+    for name, _ in objects:
+        if name not in have:
+            raise ConfigError(
+                f"the dataset has no object pose {name!r} (it has: {', '.join(have) or 'none'}); record one with "
+                "`mobilize collect` or drop it from --encoder-pretrain-objects"
+            )
+
+
 def pretrain_targets(
-    ds: UmiDataset, idx: np.ndarray, key_poses: np.ndarray, actions: np.ndarray, rotations: bool = False
-) -> np.ndarray:
+    ds: UmiDataset, idx: np.ndarray, key_poses: np.ndarray, actions: np.ndarray, rotations: bool = False,
+    objects: tuple[tuple[str, bool], ...] = (),
+) -> np.ndarray:  # fmt: skip
     """Targets of frames ``idx``: the key positions in each frame's TCP frame [m] ``(B, 6)``,
     then the action chunk's positions ``actions[..., :3]`` (already relative), ``(B, 3 * horizon)``.
     With ``rotations`` the key poses' rotations in the frame's TCP frame (rot6d, ``(B, 12)``)
     follow the key positions, and each action step gives its rot6d too: ``(B, 18 + 9 * horizon)``
-    (the wrist turn the demonstration makes, for the handle)."""
+    (the wrist turn the demonstration makes, for the handle). Each of ``objects`` (name, with
+    rotation) appends its position in the frame's TCP frame [m] ``(B, 3)`` and with rotation its
+    rot6d ``(B, 6)``."""
     T_tcp_task = geo.invert_transform(ds.T_task_tcp[idx])[:, None]
     rel = geo.transform_points(T_tcp_task, key_poses[idx][..., :3, 3])
     parts = [rel.reshape(len(idx), -1)]
@@ -108,6 +142,11 @@ def pretrain_targets(
         R_rel = T_tcp_task[..., :3, :3] @ key_poses[idx][..., :3, :3]
         parts.append(geo.matrix_to_rot6d(R_rel).reshape(len(idx), -1))
     parts.append(actions[..., : 9 if rotations else 3].reshape(len(idx), -1))
+    for name, with_rotation in objects:
+        T_tcp_object = T_tcp_task[:, 0] @ ds.object_poses[name][idx]
+        parts.append(T_tcp_object[:, :3, 3])
+        if with_rotation:
+            parts.append(geo.matrix_to_rot6d(T_tcp_object[:, :3, :3]))
     return np.concatenate(parts, axis=-1)
 
 
@@ -124,15 +163,17 @@ def pretrain_encoder(
     log_every: int = 50,
     augmentation: str = "umi",
     rotations: bool = False,
+    objects: tuple[tuple[str, bool], ...] = (),
 ) -> list[float]:
     """Stage 1 (see the module docstring): trains ``model.obs_encoder`` in place, with the images
     through ``augmentation`` (:data:`~.augment.MODES`) and the rotation targets with
-    ``rotations`` (:func:`pretrain_targets`); returns the losses (MSE of the
+    ``rotations`` and the object poses ``objects`` (:func:`pretrain_targets`); returns the losses (MSE of the
     standardised targets; 1.0 is predicting the mean)."""
     if steps < 1:
         raise ConfigError(f"encoder pre-training needs at least one step, got {steps}")
     if augmentation not in MODES:
         raise ConfigError(f"pre-training augmentation must be one of {', '.join(MODES)}, got {augmentation!r}")
+    check_objects(ds, objects)
     training_transform = model.obs_encoder.transform
     if augmentation == "deterministic":
         model.obs_encoder.transform = ImageTransform(model.spec.augment, "deterministic")
@@ -140,7 +181,7 @@ def pretrain_encoder(
     key_poses = episode_key_poses(ds)
     probe = rng.choice(len(ds), size=min(len(ds), 2048), replace=False)
     probe_actions = np.stack([make_sample(ds, model.spec, int(i), bounds, images=False)[1] for i in probe])
-    y = pretrain_targets(ds, probe, key_poses, probe_actions, rotations)
+    y = pretrain_targets(ds, probe, key_poses, probe_actions, rotations, objects)
     mean, std = y.mean(0), np.maximum(y.std(0), 1e-3)
     with torch.no_grad():
         dim = model.encode(sample_batch(ds, model.spec, probe[:2], bounds, device)[0]).shape[-1]
@@ -156,7 +197,7 @@ def pretrain_encoder(
     for step in range(steps):
         idx = rng.integers(0, len(ds), batch_size)
         obs, actions = sample_batch(ds, model.spec, idx, bounds, device)
-        target = pretrain_targets(ds, idx, key_poses, actions.cpu().numpy(), rotations)
+        target = pretrain_targets(ds, idx, key_poses, actions.cpu().numpy(), rotations, objects)
         target = torch.as_tensor(target, dtype=torch.float32, device=device)
         target = (target - mean_t) / std_t
         loss = F.mse_loss(head(model.encode(obs)), target)

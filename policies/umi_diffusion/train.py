@@ -51,7 +51,13 @@ from policies.umi_diffusion.fixtures import SIZES, fixture_cfg
 from policies.umi_diffusion.interpolation import resolve_config
 from policies.umi_diffusion.loader import load_model
 from policies.umi_diffusion.model import UmiDiffusionModel
-from policies.umi_diffusion.pretrain import CachedSamples, cached_features, pretrain_encoder, standardise_features
+from policies.umi_diffusion.pretrain import (
+    CachedSamples,
+    cached_features,
+    parse_objects,
+    pretrain_encoder,
+    standardise_features,
+)
 from policies.umi_diffusion.spec import PolicySpec
 from policies.umi_diffusion.vit import ViTConfig
 
@@ -172,6 +178,7 @@ def train_policy(
     encoder_pretrain_batch_size: int = 32,
     encoder_pretrain_augmentation: str = "umi",
     encoder_pretrain_rotations: bool = False,
+    encoder_pretrain_objects: str | None = None,
     image_obs_horizon: int = 2,
     low_dim_obs_horizon: int = 2,
     low_dim_noise: float = 0.0,
@@ -184,8 +191,9 @@ def train_policy(
     (also every ``save_every`` steps, so a long run can be evaluated or stopped early).
 
     With ``encoder_pretrain_steps`` the encoder is first pre-trained on the demonstrations' key
-    poses, then frozen, and the diffusion steps train on its cached features (:mod:`.pretrain`);
-    0 is UMI's end-to-end recipe. ``low_dim_noise`` adds Gaussian noise of that standard
+    poses (and ``encoder_pretrain_objects``, :func:`~.pretrain.parse_objects`: the simulator's
+    object poses), then frozen, and the diffusion steps train on its cached features
+    (:mod:`.pretrain`); 0 is UMI's end-to-end recipe. ``low_dim_noise`` adds Gaussian noise of that standard
     deviation (normalised units) to the low-dim observations of every training sample, so the
     policy does not lean on details of its proprioceptive history that differ at deployment.
 
@@ -202,6 +210,9 @@ def train_policy(
         raise ConfigError(f"size must be one of {', '.join(SIZES)}, got {size!r}")
     if encoder_from is not None and encoder_pretrain_steps:
         raise ConfigError("encoder_from copies a pre-trained encoder: set encoder_pretrain_steps to 0 with it")
+    objects = parse_objects(encoder_pretrain_objects)
+    if objects and not encoder_pretrain_steps:
+        raise ConfigError("encoder_pretrain_objects are targets of the pre-training stage: set encoder_pretrain_steps too")
     t0 = time.perf_counter()
     paths = [dataset] if isinstance(dataset, (str, os.PathLike)) else list(dataset)
     ds = concatenate([open_dataset(p) for p in paths])
@@ -238,7 +249,8 @@ def train_policy(
         else:
             pretrain_encoder(model, ds, steps=encoder_pretrain_steps, batch_size=encoder_pretrain_batch_size, rng=rng,
                              device=dev, log=log, augmentation=encoder_pretrain_augmentation,
-                             rotations=encoder_pretrain_rotations)  # fmt: skip
+                             rotations=encoder_pretrain_rotations,
+                             objects=objects)  # fmt: skip
         model.obs_encoder.requires_grad_(False)
         features = standardise_features(model, cached_features(model, ds, dev, log=log))
         cached = CachedSamples(model, ds, features, log=log)

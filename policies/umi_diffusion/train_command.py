@@ -29,6 +29,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="batch size of the pre-training stage (images are encoded at every step)")
     parser.add_argument("--encoder-pretrain-rotations", action="store_true",
                         help="pre-train the encoder on the key poses' and action steps' rotations too (the handle's direction)")
+    parser.add_argument("--encoder-pretrain-objects",
+                        help="also pre-train on the simulator's object poses a `mobilize collect` dataset records, in "
+                             "the TCP frame: comma-separated names, NAME:position for the position only "
+                             "(e.g. cup_pose,saucer_pose:position)")
     parser.add_argument("--encoder-pretrain-augmentation", choices=("umi", "deterministic"), default="umi",
                         help="images of the pre-training stage: UMI's training transform (random crop, colour jitter) "
                              "or the inference one (centre crop: what the camera sees stays where it is)")
@@ -70,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
                           encoder_pretrain_batch_size=args.encoder_pretrain_batch_size,
                           encoder_pretrain_augmentation=args.encoder_pretrain_augmentation,
                           encoder_pretrain_rotations=args.encoder_pretrain_rotations,
+                          encoder_pretrain_objects=args.encoder_pretrain_objects,
                           image_obs_horizon=args.image_obs_horizon, low_dim_obs_horizon=args.low_dim_obs_horizon,
                           low_dim_noise=args.low_dim_noise, use_commands=args.use_commands,
                           encoder_from=args.encoder_from)  # fmt: skip

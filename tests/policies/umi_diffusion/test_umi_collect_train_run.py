@@ -41,3 +41,25 @@ def test_collect_train_and_run(tmp_path):
                  "--learner", str(run)]) == 0  # fmt: skip
     root = zarr.open(str(dagger), mode="r")
     assert root["data/commanded_eef_pos"].shape == (21, 3)
+
+
+def test_collect_records_the_tasks_object_poses(tmp_path):
+    """The task's privileged poses are stored beside UMI's arrays, in the task frame, and read back."""
+    from policies.umi_diffusion.dataset import open_dataset
+
+    config = tmp_path / "cup.toml"
+    config.write_text(open("configs/cup_umi_gripper.toml").read().replace("[run]", "[run]\nepisode_length_s = 0.2"))
+    data = tmp_path / "cup.zarr"
+    assert main(["collect", str(config), str(data), "--episodes", "1", "--fps", "20", "--image-size", "32",
+                 "--keep-failures"]) == 0  # fmt: skip
+    root = zarr.open(str(data), mode="r")
+    assert root["data/object_cup_pose_pos"].shape == (5, 3)
+    assert root["data/object_saucer_pose_rot_axis_angle"].shape == (5, 3)
+    ds = open_dataset(data)
+    assert sorted(ds.object_poses) == ["cup_pose", "saucer_pose"]
+    cup = ds.object_poses["cup_pose"]
+    # at rest on the table top (task frame z = 0), upright, inside the placement disc, not moving yet
+    np.testing.assert_allclose(cup[:, 2, 3], 0.0, atol=2e-3)
+    np.testing.assert_allclose(cup[:, 2, 2], 1.0, atol=1e-3)
+    assert np.all(np.linalg.norm(cup[:, :2, 3], axis=-1) <= 0.2 + 1e-6)
+    np.testing.assert_allclose(cup[-1], cup[0], atol=1e-3)

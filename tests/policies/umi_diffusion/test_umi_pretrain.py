@@ -13,7 +13,7 @@ from core.errors import ConfigError
 from policies.umi_diffusion.augment import ImageTransform
 from policies.umi_diffusion.checkpoint import read_checkpoint
 from policies.umi_diffusion.config import UmiDiffusionOptions
-from policies.umi_diffusion.dataset import UmiDataset, make_sample, open_dataset, write_episodes
+from policies.umi_diffusion.dataset import UmiDataset, concatenate, make_sample, open_dataset, write_episodes
 from policies.umi_diffusion.fixtures import fixture_spec
 from policies.umi_diffusion.model import UmiDiffusionModel
 from policies.umi_diffusion.policy import UmiDiffusionPolicy
@@ -22,6 +22,7 @@ from policies.umi_diffusion.pretrain import (
     cached_features,
     episode_key_poses,
     key_frames,
+    parse_objects,
     pretrain_encoder,
     pretrain_targets,
     standardise_features,
@@ -46,8 +47,12 @@ def _episodes(n_episodes: int = 2, n: int = 40, seed: int = 0) -> list[dict[str,
         p = np.stack([0.3 + 0.3 * t, 0.1 * np.sin(4 * t + e), 0.25 - 0.2 * t], -1)
         R = geo.rotvec_to_matrix(np.stack([np.pi + 0 * t, 0.3 * t, 0.2 * e + 0 * t], -1))
         img = rng.integers(0, 256, (n, IMAGE, IMAGE, 3), dtype=np.uint8)
+        cup = geo.make_transform(geo.rotvec_to_matrix(np.stack([0 * t, 0 * t, 0.5 + e - t], -1)),
+                                 np.stack([0.4 + 0 * t, 0.05 * e + 0.1 * t, 0.01 * t], -1))  # fmt: skip
+        saucer = geo.make_transform(np.eye(3), np.array([0.5, -0.1 * e, 0.0]))[None].repeat(n, 0)
         out.append({"camera0_rgb": img, "T_task_tcp": geo.make_transform(R, p),
-                    "gripper_width": _widths(n, 10 + 5 * e, 30)})  # fmt: skip
+                    "gripper_width": _widths(n, 10 + 5 * e, 30),
+                    "object_poses": {"cup_pose": cup, "saucer_pose": saucer}})  # fmt: skip
     return out
 
 
@@ -114,6 +119,59 @@ def test_rotation_targets_are_key_rotations_in_the_tcp_frame(dataset, i):
     np.testing.assert_allclose(y[18:], actions[0, :, :9].reshape(-1))
 
 
+def test_object_poses_round_trip_and_concatenate(dataset):
+    path, ds = dataset
+    episodes = _episodes()
+    for name in ("cup_pose", "saucer_pose"):
+        want = np.concatenate([ep["object_poses"][name] for ep in episodes])
+        np.testing.assert_allclose(ds.object_poses[name], want, atol=1e-6)  # float32 on disk
+    both = concatenate([ds, open_dataset(path)])
+    assert both.object_poses["cup_pose"].shape == (160, 4, 4)
+    np.testing.assert_array_equal(both.object_poses["cup_pose"][80:], ds.object_poses["cup_pose"])
+
+
+def test_a_dataset_without_object_poses_names_what_it_has(tmp_path):
+    plain = [{k: v for k, v in ep.items() if k != "object_poses"} for ep in _episodes()]
+    ds = open_dataset(write_episodes(tmp_path / "plain.zarr", plain))
+    assert ds.object_poses is None
+    model = _model(ds)
+    with pytest.raises(ConfigError, match=r"no object pose 'cup_pose' \(it has: none\)"):
+        pretrain_encoder(model, ds, steps=1, batch_size=4, rng=np.random.default_rng(0), device=torch.device("cpu"),
+                         objects=parse_objects("cup_pose"))  # fmt: skip
+    with pytest.raises(ConfigError, match="set encoder_pretrain_steps too"):
+        train_policy(tmp_path / "plain.zarr", tmp_path / "unused.ckpt", steps=1, encoder_pretrain_objects="cup_pose",
+                     log=None)  # fmt: skip
+    with pytest.raises(ValueError, match="same object poses"):
+        write_episodes(tmp_path / "mixed.zarr", [_episodes()[0], plain[1]])
+
+
+def test_parse_objects():
+    assert parse_objects("cup_pose, saucer_pose:position") == (("cup_pose", True), ("saucer_pose", False))
+    assert parse_objects(None) == parse_objects("") == ()
+    with pytest.raises(ConfigError, match="can only be 'position'"):
+        parse_objects("cup_pose:yaw")
+
+
+@settings(max_examples=30, deadline=None)
+@given(i=st.integers(0, 79))
+def test_object_targets_are_object_poses_in_the_tcp_frame(dataset, i):
+    """Objects follow the key and action targets: the cup's position and rot6d, then the
+    saucer's position only; mapped back through the frame's TCP pose they are the task-frame poses."""
+    _, ds = dataset
+    poses = episode_key_poses(ds)
+    actions = make_sample(ds, fixture_spec("small", image_size=IMAGE), i, ds.episode_bounds(), images=False)[1][None]
+    plain = pretrain_targets(ds, np.array([i]), poses, actions)[0]
+    y = pretrain_targets(ds, np.array([i]), poses, actions, objects=parse_objects("cup_pose,saucer_pose:position"))[0]
+    assert len(y) == len(plain) + 9 + 3
+    np.testing.assert_array_equal(y[: len(plain)], plain)
+    T = ds.T_task_tcp[i]
+    cup, saucer = ds.object_poses["cup_pose"][i], ds.object_poses["saucer_pose"][i]
+    n = len(plain)
+    np.testing.assert_allclose(T[:3, :3] @ y[n : n + 3] + T[:3, 3], cup[:3, 3], atol=1e-9)
+    np.testing.assert_allclose(T[:3, :3] @ geo.rot6d_to_matrix(y[n + 3 : n + 9]), cup[:3, :3], atol=1e-9)
+    np.testing.assert_allclose(T[:3, :3] @ y[n + 9 :] + T[:3, 3], saucer[:3, 3], atol=1e-9)
+
+
 def test_cached_condition_equals_the_policys_own_encoding(dataset):
     """The frozen-encoder batches give the global condition the deployed policy computes."""
     _, ds = dataset
@@ -134,12 +192,13 @@ def test_cached_condition_equals_the_policys_own_encoding(dataset):
     torch.testing.assert_close(actions, torch.from_numpy(np.stack([s[1] for s in samples])))
 
 
-@pytest.mark.parametrize("rotations", [False, True])
-def test_pretraining_fits_the_key_poses(dataset, rotations):
+@pytest.mark.parametrize(("rotations", "objects"), [(False, ""), (True, ""), (False, "cup_pose,saucer_pose:position")])
+def test_pretraining_fits_the_key_poses(dataset, rotations, objects):
     _, ds = dataset
     model = _model(ds)
     losses = pretrain_encoder(model, ds, steps=60, batch_size=16, rng=np.random.default_rng(0),
-                              device=torch.device("cpu"), log=None, rotations=rotations)  # fmt: skip
+                              device=torch.device("cpu"), log=None, rotations=rotations,
+                              objects=parse_objects(objects))  # fmt: skip
     assert np.mean(losses[-10:]) < 0.5 * np.mean(losses[:10])
     with pytest.raises(ConfigError, match="at least one step"):
         pretrain_encoder(model, ds, steps=0, batch_size=4, rng=np.random.default_rng(0), device=torch.device("cpu"))
