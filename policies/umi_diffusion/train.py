@@ -143,14 +143,26 @@ def ema_update(ema: torch.nn.Module, model: torch.nn.Module, step: int) -> float
     return decay
 
 
-def _save(out, cfg, model: UmiDiffusionModel, ema: UmiDiffusionModel, step: int) -> None:
+def slim_weights(module: torch.nn.Module) -> dict[str, torch.Tensor]:
+    """``module``'s state dict with its parameters as float16 and its buffers (normaliser
+    statistics, the encoder's feature statistics) kept as they are."""
+    params = {name for name, _ in module.named_parameters()}
+    return {k: (v.half() if k in params and v.is_floating_point() else v) for k, v in module.state_dict().items()}
+
+
+def _save(out, cfg, model: UmiDiffusionModel, ema: UmiDiffusionModel, step: int, slim: bool = False) -> None:
+    """UMI's payload; ``slim``: only ``ema_model`` (the weights the policy runs, ``cfg.training.use_ema``),
+    its parameters as float16, a quarter of the size (the loader casts them back to float32)."""
     pickles = {"global_step": pickle.dumps(step, protocol=2), "epoch": pickle.dumps(0, protocol=2)}
-    write_umi_checkpoint(out, cfg, {"model": model.state_dict(), "ema_model": ema.state_dict()}, pickles)
+    weights = {"ema_model": slim_weights(ema)} if slim else {"model": model.state_dict(), "ema_model": ema.state_dict()}
+    write_umi_checkpoint(out, cfg, weights, pickles)
 
 
 def copy_encoder(model: UmiDiffusionModel, checkpoint: str | os.PathLike, device: torch.device) -> None:
-    """Load ``checkpoint``'s image encoder (its ``model`` weights) into ``model``'s; errors name the mismatch."""
-    donor, _ = load_model(checkpoint, device, "model")
+    """Load ``checkpoint``'s image encoder into ``model``'s; errors name the mismatch. The weights
+    the checkpoint's policy runs are used (``ema_model`` when it has one: a frozen encoder is the
+    same in both, and a slim checkpoint has only that one)."""
+    donor, _ = load_model(checkpoint, device, "auto")
     try:
         model.obs_encoder.load_state_dict(donor.obs_encoder.state_dict(), strict=True)
     except RuntimeError as exc:
@@ -174,6 +186,7 @@ def train_policy(
     prediction_type: str = "sample",
     rotation_normalizer: str = "range",
     save_every: int | None = None,
+    slim: bool = False,
     encoder_pretrain_steps: int = 0,
     encoder_pretrain_batch_size: int = 32,
     encoder_pretrain_augmentation: str = "umi",
@@ -188,7 +201,8 @@ def train_policy(
     log: Callable[[str], None] | None = print,
 ) -> TrainResult:
     """Train on ``dataset`` (UMI zarr layout, see :mod:`.dataset`) and write the UMI checkpoint ``out``
-    (also every ``save_every`` steps, so a long run can be evaluated or stopped early).
+    (also every ``save_every`` steps, so a long run can be evaluated or stopped early); ``slim``
+    writes only the EMA weights, parameters in float16 (see :func:`_save`), to ship.
 
     With ``encoder_pretrain_steps`` the encoder is first pre-trained on the demonstrations' key
     poses (and ``encoder_pretrain_objects``, :func:`~.pretrain.parse_objects`: the simulator's
@@ -283,11 +297,11 @@ def train_policy(
         if log is not None and (step % log_every == 0 or step == steps - 1):
             log(f"step {step:6d}  loss {result.losses[-1]:.4f}  lr {sched.get_last_lr()[0]:.2e}")
         if save_every is not None and (step + 1) % save_every == 0 and step + 1 < steps:
-            _save(out, cfg, model, ema, step + 1)
+            _save(out, cfg, model, ema, step + 1, slim)
             if log is not None:
                 log(f"saved {out} at step {step + 1}")
     result.steps = steps
-    _save(out, cfg, model, ema, steps)
+    _save(out, cfg, model, ema, steps, slim)
     result.seconds = time.perf_counter() - t0
     return result
 

@@ -18,6 +18,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=int, default=1000, help="optimiser steps")
     parser.add_argument("--batch-size", type=int, default=16)
     parser.add_argument("--save-every", type=int, help="also write the checkpoint every N steps")
+    parser.add_argument("--slim", action="store_true",
+                        help="write only the EMA weights the policy runs, parameters as float16 (a quarter of the "
+                             "size; for shipping: it cannot be trained further, only run or given to --encoder-from)")
     parser.add_argument("--lr", type=float, default=LR, help=f"peak learning rate (UMI: {LR:g})")
     parser.add_argument("--size", choices=tuple(SIZES), default="small",
                         help="tiny: test-sized; small: a spatial-softmax CNN + a 16/32/64 U-Net that trains on a CPU; "
@@ -70,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     result = train_policy(args.dataset, args.out, steps=args.steps, batch_size=args.batch_size, size=args.size,
                           device=args.device, seed=args.seed, prediction_type=args.prediction_type,
                           rotation_normalizer=args.rotation_normalizer, lr=args.lr,
-                          save_every=args.save_every, encoder_pretrain_steps=args.encoder_pretrain_steps,
+                          save_every=args.save_every, slim=args.slim, encoder_pretrain_steps=args.encoder_pretrain_steps,
                           encoder_pretrain_batch_size=args.encoder_pretrain_batch_size,
                           encoder_pretrain_augmentation=args.encoder_pretrain_augmentation,
                           encoder_pretrain_rotations=args.encoder_pretrain_rotations,

@@ -256,3 +256,32 @@ def test_low_dim_noise_perturbs_only_the_low_dim_part(dataset):
     assert float((noisy[:, image_dims:] - clean[:, image_dims:]).std()) == pytest.approx(0.2, rel=0.1)
     with pytest.raises(ConfigError, match="low_dim_noise"):
         train_policy(dataset[0], "unused.ckpt", steps=1, low_dim_noise=-0.1, log=None)
+
+
+def test_a_slim_checkpoint_runs_the_same_policy_at_a_quarter_of_the_size(dataset, tmp_path):
+    """``slim``: only the EMA weights, parameters as float16; the policy's actions stay within
+    float16 rounding of the full checkpoint's, and its encoder can seed another training."""
+    path, ds = dataset
+    full, slim = tmp_path / "full.ckpt", tmp_path / "slim.ckpt"
+    for out, is_slim in ((full, False), (slim, True)):
+        train_policy(path, out, steps=3, batch_size=8, size="small", encoder_pretrain_steps=2,
+                     encoder_pretrain_batch_size=4, log=None, slim=is_slim)  # fmt: skip
+    assert slim.stat().st_size < 0.3 * full.stat().st_size
+    weights = read_checkpoint(slim).state_dicts
+    assert list(weights) == ["ema_model"]
+    sd = weights["ema_model"]
+    assert sd["model.final_conv.1.weight"].dtype == torch.float16
+    assert sd["obs_encoder.key_model_map.camera0_rgb.feature_std"].dtype == torch.float32, "buffers stay float32"
+    bounds = ds.episode_bounds()
+    actions = {}
+    for out in (full, slim):
+        policy = UmiDiffusionPolicy(UmiDiffusionOptions(checkpoint=out, augmentation="deterministic"))
+        obs = make_sample(ds, policy.spec, 7, bounds)[0]
+        batch = {k: torch.from_numpy(v[None]) for k, v in obs.items()}
+        with torch.no_grad():
+            actions[out] = policy.model.predict_action(batch, torch.Generator().manual_seed(0))[0]
+    assert actions[full].dtype == actions[slim].dtype == torch.float32
+    torch.testing.assert_close(actions[slim], actions[full], atol=2e-3, rtol=0)
+    assert not torch.equal(actions[slim], actions[full]), "the float16 weights are in use"
+    result = train_policy(path, tmp_path / "next.ckpt", steps=1, batch_size=8, size="small", encoder_from=slim, log=None)
+    assert result.steps == 1
