@@ -26,6 +26,7 @@ from core import geometry as geo
 from policies.umi_diffusion.augment import ImageTransform
 from policies.umi_diffusion.dataset import UmiDataset, open_dataset
 from policies.umi_diffusion.loader import load_model
+from policies.umi_diffusion.model import UmiDiffusionModel
 from policies.umi_diffusion.observation import prepare_image
 
 #: a cup whose bottom is this close to the table top is resting on it [m]
@@ -49,9 +50,9 @@ def resting_frames(ds: UmiDataset, n: int, seed: int) -> np.ndarray:
 
 
 @torch.no_grad()
-def features(checkpoint: str, ds: UmiDataset, idx: np.ndarray) -> np.ndarray:
-    """``(B, D)``: the checkpoint's image features of frames ``idx``, deployed (centre-crop) transform."""
-    model, spec = load_model(checkpoint)
+def features(model: UmiDiffusionModel, ds: UmiDataset, idx: np.ndarray) -> np.ndarray:
+    """``(B, D)``: ``model``'s image features of frames ``idx``, deployed (centre-crop) transform."""
+    spec = model.spec
     key = spec.rgb_keys[0]
     transform = ImageTransform(spec.augment, "deterministic")
     out = []
@@ -107,14 +108,16 @@ def main() -> None:
     y_fit, y_held = cup_targets(fit, i_fit), cup_targets(held, i_held)
     baseline = None
     for checkpoint in args.checkpoints:
-        predict = probe(features(checkpoint, fit, i_fit), y_fit)
+        model, _ = load_model(checkpoint)
+        x_fit = features(model, fit, i_fit)
+        predict = probe(x_fit, y_fit)
         rows = {}
-        for name, ds, idx, y in (("fit scenes", fit, i_fit, y_fit), ("held out", held, i_held, y_held)):
-            position, handle = errors(predict(features(checkpoint, ds, idx)), y)
+        for name, x, y in (("fit scenes", x_fit, y_fit), ("held out", features(model, held, i_held), y_held)):
+            position, handle = errors(predict(x), y)
             rows[name] = (np.median(position), np.median(handle))
             print(f"{checkpoint} | {name:10s} | cup position {np.median(position):5.2f} cm median, "
                   f"{np.percentile(position, 90):5.2f} p90 | handle {np.median(handle):5.1f} deg median, "
-                  f"{np.percentile(handle, 90):5.1f} p90 | {len(idx)} frames", flush=True)  # fmt: skip
+                  f"{np.percentile(handle, 90):5.1f} p90 | {len(x)} frames", flush=True)  # fmt: skip
         baseline = baseline or rows["held out"]
         print(f"{checkpoint} | held-out medians / first checkpoint's: position "
               f"{rows['held out'][0] / baseline[0]:.2f}x, handle {rows['held out'][1] / baseline[1]:.2f}x")  # fmt: skip

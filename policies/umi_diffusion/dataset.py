@@ -71,28 +71,33 @@ OBJECT_PREFIX, OBJECT_POS, OBJECT_ROT = "object_", "_pos", "_rot_axis_angle"
 COMPRESSOR = Blosc(cname="zstd", clevel=5, shuffle=Blosc.SHUFFLE)
 
 
+def _pose_columns(T: np.ndarray, pos_key: str, rot_key: str) -> dict[str, np.ndarray]:
+    """``{pos_key: (N, 3) position, rot_key: (N, 3) rotation vector}`` of poses ``T`` ``(N, 4, 4)``."""
+    T = np.asarray(T, dtype=np.float64)
+    return {pos_key: T[:, :3, 3], rot_key: geo.matrix_to_rotvec(T[:, :3, :3])}
+
+
+def _read_poses(d: zarr.Group, pos_key: str, rot_key: str) -> np.ndarray:
+    """``(N, 4, 4)`` poses from the arrays ``data/pos_key`` and ``data/rot_key`` (see :func:`_pose_columns`)."""
+    return geo.make_transform(geo.rotvec_to_matrix(d[rot_key][:].astype(np.float64)), d[pos_key][:].astype(np.float64))
+
+
 def _episode_columns(ep: dict[str, np.ndarray], commanded: bool) -> dict[str, np.ndarray]:
     """The dataset arrays of one episode (see :func:`write_episodes` for its keys)."""
-    T = np.asarray(ep["T_task_tcp"], dtype=np.float64)
-    pos, rotvec = T[:, :3, 3], geo.matrix_to_rotvec(T[:, :3, :3])
-    pose = np.concatenate([pos, rotvec], axis=-1)
+    tcp = _pose_columns(ep["T_task_tcp"], "robot0_eef_pos", "robot0_eef_rot_axis_angle")
+    pose = np.concatenate(list(tcp.values()), axis=-1)
     cols = {
         "camera0_rgb": np.asarray(ep["camera0_rgb"], dtype=np.uint8),
-        "robot0_eef_pos": pos,
-        "robot0_eef_rot_axis_angle": rotvec,
+        **tcp,
         "robot0_gripper_width": np.asarray(ep["gripper_width"]).reshape(-1, 1),
-        "robot0_demo_start_pose": np.repeat(pose[:1], len(T), axis=0),
-        "robot0_demo_end_pose": np.repeat(pose[-1:], len(T), axis=0),
+        "robot0_demo_start_pose": np.repeat(pose[:1], len(pose), axis=0),
+        "robot0_demo_end_pose": np.repeat(pose[-1:], len(pose), axis=0),
     }
     if commanded:
-        C = np.asarray(ep["commanded_T_task_tcp"], dtype=np.float64)
-        cols["commanded_eef_pos"] = C[:, :3, 3]
-        cols["commanded_eef_rot_axis_angle"] = geo.matrix_to_rotvec(C[:, :3, :3])
+        cols.update(_pose_columns(ep["commanded_T_task_tcp"], "commanded_eef_pos", "commanded_eef_rot_axis_angle"))
         cols["commanded_gripper_width"] = np.asarray(ep["commanded_gripper_width"]).reshape(-1, 1)
     for name, poses in ep.get("object_poses", {}).items():
-        P = np.asarray(poses, dtype=np.float64)
-        cols[OBJECT_PREFIX + name + OBJECT_POS] = P[:, :3, 3]
-        cols[OBJECT_PREFIX + name + OBJECT_ROT] = geo.matrix_to_rotvec(P[:, :3, :3])
+        cols.update(_pose_columns(poses, OBJECT_PREFIX + name + OBJECT_POS, OBJECT_PREFIX + name + OBJECT_ROT))
     return {k: (v if k == "camera0_rgb" else v.astype(np.float32)) for k, v in cols.items()}
 
 
@@ -224,12 +229,10 @@ def open_dataset(path: str | os.PathLike) -> UmiDataset:
         def pose(p: np.ndarray) -> np.ndarray:
             return geo.make_transform(geo.rotvec_to_matrix(p[:, 3:]), p[:, :3])
 
-        pos = d["robot0_eef_pos"][:].astype(np.float64)
-        T = geo.make_transform(geo.rotvec_to_matrix(d["robot0_eef_rot_axis_angle"][:].astype(np.float64)), pos)
         out = UmiDataset(
             episode_ends=root["meta/episode_ends"][:].astype(np.int64),
             images=d["camera0_rgb"][:],
-            T_task_tcp=T,
+            T_task_tcp=_read_poses(d, "robot0_eef_pos", "robot0_eef_rot_axis_angle"),
             gripper_width=d["robot0_gripper_width"][:].astype(np.float64).reshape(-1),
             T_task_start=pose(d["robot0_demo_start_pose"][:].astype(np.float64)),
         )
@@ -238,21 +241,17 @@ def open_dataset(path: str | os.PathLike) -> UmiDataset:
             missing = sorted(set(COMMAND_KEYS) - set(present))
             raise CheckpointError(f"dataset {path} has expert commands but lacks data/{', data/'.join(missing)}")
         if present:
-            out.commanded_T_task_tcp = geo.make_transform(
-                geo.rotvec_to_matrix(d["commanded_eef_rot_axis_angle"][:].astype(np.float64)),
-                d["commanded_eef_pos"][:].astype(np.float64),
-            )
+            out.commanded_T_task_tcp = _read_poses(d, "commanded_eef_pos", "commanded_eef_rot_axis_angle")
             out.commanded_gripper_width = d["commanded_gripper_width"][:].astype(np.float64).reshape(-1)
         names = sorted(k[len(OBJECT_PREFIX):-len(OBJECT_POS)] for k in d.array_keys()
                        if k.startswith(OBJECT_PREFIX) and k.endswith(OBJECT_POS))  # fmt: skip
         if names:
             out.object_poses = {}
             for name in names:
-                rot = OBJECT_PREFIX + name + OBJECT_ROT
+                pos, rot = OBJECT_PREFIX + name + OBJECT_POS, OBJECT_PREFIX + name + OBJECT_ROT
                 if rot not in d:
-                    raise CheckpointError(f"dataset {path} has data/{OBJECT_PREFIX}{name}{OBJECT_POS} but lacks data/{rot}")
-                out.object_poses[name] = geo.make_transform(geo.rotvec_to_matrix(d[rot][:].astype(np.float64)),
-                                                            d[OBJECT_PREFIX + name + OBJECT_POS][:].astype(np.float64))
+                    raise CheckpointError(f"dataset {path} has data/{pos} but lacks data/{rot}")
+                out.object_poses[name] = _read_poses(d, pos, rot)
     finally:
         store.close()
     n = len(out)

@@ -55,8 +55,8 @@ class PolicySize:
 #: CNN encoder (:mod:`.cnn`: a ViT trained from scratch does not learn where objects are) and a
 #: 16/32/64 U-Net, trains on a CPU; ``compact``: the same CNN and a 32/64/128 U-Net (1.4 M
 #: parameters, about 2x slower per step than ``small``, a third of ``medium``'s time);
-#: ``medium``: a 64/128/256 U-Net (4.6 M parameters: a 40 MB checkpoint); ``umi``: ViT-B/16 CLIP and the 256/512/1024 U-Net with a
-#: 128-wide step embedding
+#: ``medium``: a 64/128/256 U-Net (4.6 M parameters: a 40 MB checkpoint); ``umi``: ViT-B/16
+#: CLIP and the 256/512/1024 U-Net with a 128-wide step embedding
 SIZES = {
     "tiny": PolicySize(TINY_VIT_NAME, TINY_VIT, (8, 16, 32), 8),
     "small": PolicySize(CNN_MODEL_NAME, CnnConfig(img_size=224), (16, 32, 64), 32),
