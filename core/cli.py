@@ -42,6 +42,7 @@ EXTRA_COMMANDS: dict[str, tuple[str, str]] = {
     "record-trajectories": ("embodiments.go2_arx5.record_trajectories", "record TCP target trajectories of episodes (.npz)"),
     "zero-shot": ("core.runtime.zero_shot", "run one config on several embodiments, changing only the embodiment"),
     "collect": ("policies.umi_diffusion.collect", "record UMI-layout demonstrations from simulated episodes"),
+    "collect-views": ("policies.umi_diffusion.views", "render wrist-camera views of many new scenes for encoder pre-training"),
     "train-policy": ("policies.umi_diffusion.train_command", "train a diffusion policy on a UMI dataset"),
 }
 

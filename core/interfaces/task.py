@@ -10,6 +10,8 @@ Invariants (checked by :mod:`core.testing.task`):
 * ``reset(scene, rng)`` randomises the objects reproducibly from ``rng`` only.
 * ``success(scene)`` is a pure function of the simulation state.
 * ``required_capabilities`` are checked against the embodiment before anything runs.
+* ``set_object_pose(scene, name, T)`` (optional) puts the object whose pose
+  ``privileged_state`` reports as ``name`` at ``T``: reading it back gives ``T``.
 """
 
 from __future__ import annotations
@@ -54,3 +56,9 @@ class Task(ABC):
     def privileged_state(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, np.ndarray]:
         """Ground-truth object state in the task frame, for scripted experts."""
         return {}
+
+    def set_object_pose(self, model: mujoco.MjModel, data: mujoco.MjData, name: str, T_task_object: np.ndarray) -> None:
+        """Teleport the object whose ``(4, 4)`` pose :meth:`privileged_state` reports as ``name`` to
+        ``T_task_object`` (task frame), at rest, without a forward call. Used to stage scenes
+        (``mobilize collect-views``); a task that cannot place its objects keeps this default."""
+        raise NotImplementedError(f"task {self.name!r} cannot place its objects (it does not implement set_object_pose)")

@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 
 from core import geometry as geo
+from core.interfaces.task import Task
 from core.sim.scene import compile_scene
 from core.testing.checks import check
 
@@ -43,3 +44,21 @@ def check_reset_is_reproducible(subject) -> None:
         states.append(data.qpos.copy())
         assert isinstance(task.success(model, data), bool), "success() must return a bool"
     np.testing.assert_allclose(states[0], states[1], err_msg="reset with the same seed must give the same state")
+
+
+@check("tasks")
+def check_set_object_pose_round_trips(subject) -> None:
+    """Where a task places its objects, each ``(4, 4)`` privileged pose reads back as set."""
+    task, emb = subject.instance, subject.embodiment
+    if type(task).set_object_pose is Task.set_object_pose:
+        return  # optional: the task does not stage scenes
+    model, data = compile_scene(task, emb)
+    task.reset(model, data, np.random.default_rng(3))
+    mujoco.mj_forward(model, data)
+    poses = {k: v for k, v in task.privileged_state(model, data).items() if np.shape(v) == (4, 4)}
+    for k, (name, T) in enumerate(sorted(poses.items())):
+        moved = geo.make_transform(geo.yaw_rotation(0.3 + k) @ T[:3, :3], T[:3, 3] + np.array([0.01, -0.02, 0.005]))
+        task.set_object_pose(model, data, name, moved)
+        mujoco.mj_forward(model, data)
+        np.testing.assert_allclose(task.privileged_state(model, data)[name], moved, atol=1e-9,
+                                   err_msg=f"set_object_pose({name!r}) must read back from privileged_state")  # fmt: skip

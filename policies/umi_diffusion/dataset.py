@@ -212,8 +212,9 @@ class UmiDataset:
         return np.stack([starts[idx], self.episode_ends[idx]], axis=-1)
 
 
-def open_dataset(path: str | os.PathLike) -> UmiDataset:
-    """Read a UMI-layout zarr (directory or ``.zip``); errors name the missing array."""
+def open_dataset(path: str | os.PathLike, images: bool = True) -> UmiDataset:
+    """Read a UMI-layout zarr (directory or ``.zip``); errors name the missing array. Without
+    ``images`` the camera frames are not read (``images`` is then ``(N, 0, 0, 3)``): the poses alone."""
     path = Path(path)
     if not path.exists():
         raise CheckpointError(f"dataset {path} does not exist")
@@ -231,7 +232,7 @@ def open_dataset(path: str | os.PathLike) -> UmiDataset:
 
         out = UmiDataset(
             episode_ends=root["meta/episode_ends"][:].astype(np.int64),
-            images=d["camera0_rgb"][:],
+            images=d["camera0_rgb"][:] if images else np.zeros((len(d["camera0_rgb"]), 0, 0, 3), np.uint8),
             T_task_tcp=_read_poses(d, "robot0_eef_pos", "robot0_eef_rot_axis_angle"),
             gripper_width=d["robot0_gripper_width"][:].astype(np.float64).reshape(-1),
             T_task_start=pose(d["robot0_demo_start_pose"][:].astype(np.float64)),

@@ -142,12 +142,76 @@ def pretrain_targets(
         R_rel = T_tcp_task[..., :3, :3] @ key_poses[idx][..., :3, :3]
         parts.append(geo.matrix_to_rot6d(R_rel).reshape(len(idx), -1))
     parts.append(actions[..., : 9 if rotations else 3].reshape(len(idx), -1))
+    if objects:
+        parts.append(object_targets(ds, idx, objects))
+    return np.concatenate(parts, axis=-1)
+
+
+def object_targets(ds: UmiDataset, idx: np.ndarray, objects: tuple[tuple[str, bool], ...]) -> np.ndarray:
+    """``(B, sum of 3 or 9 per object)``: each of ``objects`` (name, with rotation) in the TCP frame
+    of frames ``idx``: its position [m], then with rotation its rot6d."""
+    T_tcp_task = geo.invert_transform(ds.T_task_tcp[idx])
+    parts = []
     for name, with_rotation in objects:
-        T_tcp_object = T_tcp_task[:, 0] @ ds.object_poses[name][idx]
+        T_tcp_object = T_tcp_task @ ds.object_poses[name][idx]
         parts.append(T_tcp_object[:, :3, 3])
         if with_rotation:
             parts.append(geo.matrix_to_rot6d(T_tcp_object[:, :3, :3]))
     return np.concatenate(parts, axis=-1)
+
+
+def _fit_head(
+    model: UmiDiffusionModel,
+    batch: Callable[[np.ndarray], tuple[torch.Tensor, np.ndarray]],
+    probe_targets: np.ndarray,
+    n: int,
+    *,
+    steps: int,
+    batch_size: int,
+    rng: np.random.Generator,
+    device: torch.device,
+    lr: float,
+    log: Callable[[str], None] | None,
+    log_every: int,
+    augmentation: str,
+    what: str,
+) -> list[float]:
+    """The loop both stages share: ``batch(idx) -> (features (B, D) with grad, targets (B, Y))``
+    over frames ``idx`` drawn from ``range(n)``; a two-layer MLP head regresses the targets,
+    standardised with ``probe_targets``' statistics, and Adam with a cosine decay trains the
+    observation encoder and the head. The images pass through ``augmentation``. Returns the
+    losses (1.0 is predicting the mean)."""
+    if steps < 1:
+        raise ConfigError(f"encoder pre-training needs at least one step, got {steps}")
+    if augmentation not in MODES:
+        raise ConfigError(f"pre-training augmentation must be one of {', '.join(MODES)}, got {augmentation!r}")
+    training_transform = model.obs_encoder.transform
+    if augmentation == "deterministic":
+        model.obs_encoder.transform = ImageTransform(model.spec.augment, "deterministic")
+    mean, std = probe_targets.mean(0), np.maximum(probe_targets.std(0), 1e-3)
+    with torch.no_grad():
+        dim = batch(np.arange(min(n, 2)))[0].shape[-1]
+    model.train()
+    head = nn.Sequential(nn.Linear(dim, HEAD_WIDTH), nn.Mish(), nn.Linear(HEAD_WIDTH, HEAD_WIDTH), nn.Mish(),
+                         nn.Linear(HEAD_WIDTH, probe_targets.shape[-1])).to(device)  # fmt: skip
+    opt = torch.optim.Adam([*model.obs_encoder.parameters(), *head.parameters()], lr=lr)
+    # cosine decay to zero: at a constant rate the loss plateaus noisily after a few hundred steps
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda k: 0.5 * (1.0 + math.cos(math.pi * k / steps)))
+    mean_t, std_t = (torch.as_tensor(v, dtype=torch.float32, device=device) for v in (mean, std))
+    losses = []
+    for step in range(steps):
+        features, target = batch(rng.integers(0, n, batch_size))
+        target = (torch.as_tensor(target, dtype=torch.float32, device=device) - mean_t) / std_t
+        loss = F.mse_loss(head(features), target)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        sched.step()
+        losses.append(float(loss.detach()))
+        if log is not None and (step % log_every == 0 or step == steps - 1):
+            log(f"encoder pre-training ({what}) step {step:6d}  loss {losses[-1]:.4f} (1.0 = the mean)")
+    model.obs_encoder.transform = training_transform
+    return losses
 
 
 def pretrain_encoder(
@@ -169,47 +233,57 @@ def pretrain_encoder(
     through ``augmentation`` (:data:`~.augment.MODES`) and the rotation targets with
     ``rotations`` and the object poses ``objects`` (:func:`pretrain_targets`); returns the losses (MSE of the
     standardised targets; 1.0 is predicting the mean)."""
-    if steps < 1:
-        raise ConfigError(f"encoder pre-training needs at least one step, got {steps}")
-    if augmentation not in MODES:
-        raise ConfigError(f"pre-training augmentation must be one of {', '.join(MODES)}, got {augmentation!r}")
     check_objects(ds, objects)
-    training_transform = model.obs_encoder.transform
-    if augmentation == "deterministic":
-        model.obs_encoder.transform = ImageTransform(model.spec.augment, "deterministic")
     bounds = ds.episode_bounds()
     key_poses = episode_key_poses(ds)
     probe = rng.choice(len(ds), size=min(len(ds), 2048), replace=False)
     probe_actions = np.stack([make_sample(ds, model.spec, int(i), bounds, images=False)[1] for i in probe])
-    y = pretrain_targets(ds, probe, key_poses, probe_actions, rotations, objects)
-    mean, std = y.mean(0), np.maximum(y.std(0), 1e-3)
-    with torch.no_grad():
-        dim = model.encode(sample_batch(ds, model.spec, probe[:2], bounds, device)[0]).shape[-1]
-    head = nn.Sequential(nn.Linear(dim, HEAD_WIDTH), nn.Mish(), nn.Linear(HEAD_WIDTH, HEAD_WIDTH), nn.Mish(),
-                         nn.Linear(HEAD_WIDTH, y.shape[-1])).to(device)  # fmt: skip
-    params = [*model.obs_encoder.parameters(), *head.parameters()]
-    opt = torch.optim.Adam(params, lr=lr)
-    # cosine decay to zero: at a constant rate the loss plateaus noisily after a few hundred steps
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda k: 0.5 * (1.0 + math.cos(math.pi * k / steps)))
-    mean_t, std_t = (torch.as_tensor(v, dtype=torch.float32, device=device) for v in (mean, std))
-    losses = []
-    model.train()
-    for step in range(steps):
-        idx = rng.integers(0, len(ds), batch_size)
+
+    def batch(idx: np.ndarray) -> tuple[torch.Tensor, np.ndarray]:
         obs, actions = sample_batch(ds, model.spec, idx, bounds, device)
-        target = pretrain_targets(ds, idx, key_poses, actions.cpu().numpy(), rotations, objects)
-        target = torch.as_tensor(target, dtype=torch.float32, device=device)
-        target = (target - mean_t) / std_t
-        loss = F.mse_loss(head(model.encode(obs)), target)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        sched.step()
-        losses.append(float(loss.detach()))
-        if log is not None and (step % log_every == 0 or step == steps - 1):
-            log(f"encoder pre-training step {step:6d}  loss {losses[-1]:.4f} (1.0 = the mean)")
-    model.obs_encoder.transform = training_transform
-    return losses
+        return model.encode(obs), pretrain_targets(ds, idx, key_poses, actions.cpu().numpy(), rotations, objects)
+
+    return _fit_head(model, batch, pretrain_targets(ds, probe, key_poses, probe_actions, rotations, objects), len(ds),
+                     steps=steps, batch_size=batch_size, rng=rng, device=device, lr=lr, log=log, log_every=log_every,
+                     augmentation=augmentation, what="demonstrations")  # fmt: skip
+
+
+def pretrain_encoder_on_views(
+    model: UmiDiffusionModel,
+    views: UmiDataset,
+    objects: tuple[tuple[str, bool], ...],
+    *,
+    steps: int,
+    batch_size: int,
+    rng: np.random.Generator,
+    device: torch.device,
+    lr: float = PRETRAIN_LR,
+    log: Callable[[str], None] | None = print,
+    log_every: int = 50,
+    augmentation: str = "umi",
+) -> list[float]:
+    """Stage 1 on staged views (``mobilize collect-views``, or any dataset with object poses):
+    the image encoder alone (every camera stream of the policy is fed the dataset's camera
+    frames; no low-dim input, no motion: a view is not a demonstration) regresses the object
+    poses ``objects`` in each frame's TCP frame (:func:`object_targets`). Trains
+    ``model.obs_encoder`` in place; returns the losses."""
+    if not objects:
+        raise ConfigError("pre-training on views regresses object poses: name them with --encoder-pretrain-objects")
+    check_objects(views, objects)
+    rgb_keys = model.spec.rgb_keys
+    size = rgb_keys[0].shape[1:] if rgb_keys else None
+    if size is None:
+        raise ConfigError("the policy has no camera stream: there is no image encoder to pre-train on views")
+
+    def batch(idx: np.ndarray) -> tuple[torch.Tensor, np.ndarray]:
+        images = torch.from_numpy(np.stack([prepare_image(views.images[j], size) for j in idx])).to(device)
+        features = torch.cat([model.obs_encoder.image_features(key.name, images) for key in rgb_keys], dim=-1)
+        return features, object_targets(views, idx, objects)
+
+    probe = rng.choice(len(views), size=min(len(views), 2048), replace=False)
+    return _fit_head(model, batch, object_targets(views, probe, objects), len(views), steps=steps,
+                     batch_size=batch_size, rng=rng, device=device, lr=lr, log=log, log_every=log_every,
+                     augmentation=augmentation, what="views")  # fmt: skip
 
 
 @torch.no_grad()

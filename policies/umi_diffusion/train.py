@@ -56,6 +56,7 @@ from policies.umi_diffusion.pretrain import (
     cached_features,
     parse_objects,
     pretrain_encoder,
+    pretrain_encoder_on_views,
     standardise_features,
 )
 from policies.umi_diffusion.spec import PolicySpec
@@ -192,6 +193,7 @@ def train_policy(
     encoder_pretrain_augmentation: str = "umi",
     encoder_pretrain_rotations: bool = False,
     encoder_pretrain_objects: str | None = None,
+    encoder_pretrain_views: Sequence[str | os.PathLike] = (),
     image_obs_horizon: int = 2,
     low_dim_obs_horizon: int = 2,
     low_dim_noise: float = 0.0,
@@ -207,7 +209,9 @@ def train_policy(
     With ``encoder_pretrain_steps`` the encoder is first pre-trained on the demonstrations' key
     poses (and ``encoder_pretrain_objects``, :func:`~.pretrain.parse_objects`: the simulator's
     object poses), then frozen, and the diffusion steps train on its cached features
-    (:mod:`.pretrain`); 0 is UMI's end-to-end recipe. ``low_dim_noise`` adds Gaussian noise of that standard
+    (:mod:`.pretrain`); 0 is UMI's end-to-end recipe. With ``encoder_pretrain_views`` (datasets of
+    ``mobilize collect-views``) that stage trains the image encoder on those views' object poses
+    instead (:func:`~.pretrain.pretrain_encoder_on_views`). ``low_dim_noise`` adds Gaussian noise of that standard
     deviation (normalised units) to the low-dim observations of every training sample, so the
     policy does not lean on details of its proprioceptive history that differ at deployment.
 
@@ -227,6 +231,10 @@ def train_policy(
     objects = parse_objects(encoder_pretrain_objects)
     if objects and not encoder_pretrain_steps:
         raise ConfigError("encoder_pretrain_objects are targets of the pre-training stage: set encoder_pretrain_steps too")
+    views_paths = list(encoder_pretrain_views)
+    if views_paths and not (encoder_pretrain_steps and objects):
+        raise ConfigError("encoder_pretrain_views are pre-trained on their object poses: set encoder_pretrain_steps and "
+                          "encoder_pretrain_objects too")  # fmt: skip
     t0 = time.perf_counter()
     paths = [dataset] if isinstance(dataset, (str, os.PathLike)) else list(dataset)
     ds = concatenate([open_dataset(p) for p in paths])
@@ -260,6 +268,17 @@ def train_policy(
     if encoder_pretrain_steps or encoder_from is not None:
         if encoder_from is not None:
             copy_encoder(model, encoder_from, dev)
+        elif views_paths:
+            views = concatenate([open_dataset(p) for p in views_paths])
+            if views.images.shape[1:] != ds.images.shape[1:]:
+                raise ConfigError(f"views are {views.images.shape[1:]} images, the demonstrations {ds.images.shape[1:]}: "
+                                  "collect them with one --image-size")  # fmt: skip
+            if log is not None:
+                log(f"pre-training the image encoder on {len(views)} views from {len(views_paths)} dataset(s)")
+            pretrain_encoder_on_views(model, views, objects, steps=encoder_pretrain_steps,
+                                      batch_size=encoder_pretrain_batch_size, rng=rng, device=dev, log=log,
+                                      augmentation=encoder_pretrain_augmentation)  # fmt: skip
+            del views  # the views are not needed again: free their memory before caching features
         else:
             pretrain_encoder(model, ds, steps=encoder_pretrain_steps, batch_size=encoder_pretrain_batch_size, rng=rng,
                              device=dev, log=log, augmentation=encoder_pretrain_augmentation,

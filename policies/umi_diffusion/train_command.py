@@ -36,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also pre-train on the simulator's object poses a `mobilize collect` dataset records, in "
                              "the TCP frame: comma-separated names, NAME:position for the position only "
                              "(e.g. cup_pose,saucer_pose:position)")
+    parser.add_argument("--encoder-pretrain-views", type=Path, nargs="+", default=(),
+                        help="pre-train the image encoder on these views' object poses (`mobilize collect-views`) "
+                             "instead of the demonstrations; needs --encoder-pretrain-steps and --encoder-pretrain-objects")
     parser.add_argument("--encoder-pretrain-augmentation", choices=("umi", "deterministic"), default="umi",
                         help="images of the pre-training stage: UMI's training transform (random crop, colour jitter) "
                              "or the inference one (centre crop: what the camera sees stays where it is)")
@@ -78,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
                           encoder_pretrain_augmentation=args.encoder_pretrain_augmentation,
                           encoder_pretrain_rotations=args.encoder_pretrain_rotations,
                           encoder_pretrain_objects=args.encoder_pretrain_objects,
+                          encoder_pretrain_views=args.encoder_pretrain_views,
                           image_obs_horizon=args.image_obs_horizon, low_dim_obs_horizon=args.low_dim_obs_horizon,
                           low_dim_noise=args.low_dim_noise, use_commands=args.use_commands,
                           encoder_from=args.encoder_from)  # fmt: skip

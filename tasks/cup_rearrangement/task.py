@@ -110,9 +110,9 @@ class CupRearrangementTask(Task):
         handle = rng.uniform(-np.pi, np.pi)
         saucer_yaw = rng.uniform(-np.pi, np.pi)
         lift = 1e-4  # m, start just above the table (no initial penetration)
-        self.set_cup(model, data, sc.cup_transform(*cup_xy, handle, lift))
+        self.set_object_pose(model, data, "cup_pose", sc.cup_transform(*cup_xy, handle, lift))
         T_saucer = geo.make_transform(geo.yaw_rotation(saucer_yaw), np.array([*saucer_xy, lift]))
-        set_free_pose(model, data, sc.SAUCER_JOINT, self.T_world_task @ T_saucer)
+        self.set_object_pose(model, data, "saucer_pose", T_saucer)
         self._cache(model)
 
     @staticmethod
@@ -121,13 +121,12 @@ class CupRearrangementTask(Task):
         a = rng.uniform(-np.pi, np.pi)
         return np.array([r * np.cos(a), r * np.sin(a)])
 
-    def set_cup(self, model: mujoco.MjModel, data: mujoco.MjData, T_task_cup: np.ndarray) -> None:
-        """Teleport the cup (task frame, at rest); tests use it to hand-set states."""
-        set_free_pose(model, data, sc.CUP_JOINT, self.T_world_task @ T_task_cup)
-
-    def set_saucer(self, model: mujoco.MjModel, data: mujoco.MjData, T_task_saucer: np.ndarray) -> None:
-        """Teleport the saucer (task frame, at rest)."""
-        set_free_pose(model, data, sc.SAUCER_JOINT, self.T_world_task @ T_task_saucer)
+    def set_object_pose(self, model: mujoco.MjModel, data: mujoco.MjData, name: str, T_task_object: np.ndarray) -> None:
+        """``name``: ``cup_pose`` or ``saucer_pose`` (tests and ``collect-views`` stage states with it)."""
+        joints = {"cup_pose": sc.CUP_JOINT, "saucer_pose": sc.SAUCER_JOINT}
+        if name not in joints:
+            raise ConfigError(f"cup_rearrangement has no object pose {name!r}; it has {', '.join(joints)}")
+        set_free_pose(model, data, joints[name], self.T_world_task @ T_task_object)
 
     def _poses(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         T_task_world = geo.invert_transform(self.T_world_task)

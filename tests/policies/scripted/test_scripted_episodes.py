@@ -47,7 +47,7 @@ def test_cup_expert_regrasps_a_cup_knocked_out_of_the_hand():
             state["knocked"] = True
             saucer = parts.task._poses(ep.model, ep.data)[1][:2, 3]
             away = -saucer / max(np.linalg.norm(saucer), 1e-3) * 0.12  # the table's other side
-            parts.task.set_cup(ep.model, ep.data, cup_scene.cup_transform(away[0], away[1], 1.0, 1e-4))
+            parts.task.set_object_pose(ep.model, ep.data, "cup_pose", cup_scene.cup_transform(away[0], away[1], 1.0, 1e-4))
 
     result, parts, _ = run("cup_umi_gripper.toml", seed=0, hook=knock)
     assert state["knocked"]

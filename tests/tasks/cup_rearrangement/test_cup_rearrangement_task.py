@@ -28,13 +28,14 @@ class Scene:
         self.embodiment = UmiGripper()
         self.task = CupRearrangementTask(CupRearrangementOptions(), BuildContext(embodiment=self.embodiment))
         self.model, self.data, self.actuator = task_scene(self.task, self.embodiment)
-        self.task.set_saucer(self.model, self.data, geo.make_transform(np.eye(3), np.array([*SAUCER_XY, 1e-4])))
+        T_saucer = geo.make_transform(np.eye(3), np.array([*SAUCER_XY, 1e-4]))
+        self.task.set_object_pose(self.model, self.data, "saucer_pose", T_saucer)
 
     def put_cup(self, x: float, y: float, handle_deg: float, z: float | None = None, tilt_deg: float = 0.0) -> None:
         z = sc.SAUCER_THICKNESS + 1e-4 if z is None else z
         T = sc.cup_transform(x, y, np.radians(handle_deg), z)
         T[:3, :3] = geo.rotvec_to_matrix(np.array([np.radians(tilt_deg), 0.0, 0.0])) @ T[:3, :3]
-        self.task.set_cup(self.model, self.data, T)
+        self.task.set_object_pose(self.model, self.data, "cup_pose", T)
         mujoco.mj_forward(self.model, self.data)
 
     def command_tcp(self, T_task_tcp: np.ndarray, width: float) -> None:
