@@ -31,6 +31,7 @@ from core.values import Observation
 from policies.scripted.behaviour import Behaviour, tcp_in
 from policies.scripted.plan import Plan
 from policies.scripted.poses import tcp_down
+from tasks.cup_rearrangement.scene import handle_yaw
 
 OPEN_M = 0.085
 CLOSED_M = 0.0
@@ -54,12 +55,6 @@ MAX_HOVER_CORRECTIONS = 3
 #: handle [rad]: the pads (2.4 cm wide) then still touch the cup 55 deg or more from the handle
 MAX_GRASP_SKEW_RAD = np.radians(35.0)
 GRASP_SKEW_STEP_RAD = np.radians(5.0)
-
-
-def handle_yaw(T_task_cup: np.ndarray) -> float:
-    """Direction [rad] of the cup's handle (its +y) in the task's xy plane."""
-    y = T_task_cup[:3, 1]
-    return float(np.arctan2(y[1], y[0]))
 
 
 def choose_grasp_yaw(handle: float, target_handle: float = np.pi / 2) -> tuple[float, float]:
@@ -184,14 +179,14 @@ class CupBehaviour(Behaviour):
         ref = self.cup_ref
         return bool(
             np.linalg.norm(cup[:3, 3] - ref[:3, 3]) > REPLAN_MOVE_M
-            or abs(geo.wrap_angle(handle_yaw(cup) - handle_yaw(ref))) > REPLAN_TURN_RAD
+            or abs(geo.wrap_angle(handle_yaw(cup[:3, :3]) - handle_yaw(ref[:3, :3]))) > REPLAN_TURN_RAD
         )
 
     def _placed(self, cup: np.ndarray, saucer: np.ndarray) -> bool:
         tilt = np.arccos(np.clip(cup[2, 2], -1.0, 1.0))
         return bool(
             np.linalg.norm(cup[:2, 3] - saucer[:2, 3]) < DONE_CENTRE_M
-            and abs(geo.wrap_angle(handle_yaw(cup) - np.pi / 2)) < DONE_HANDLE_RAD
+            and abs(geo.wrap_angle(handle_yaw(cup[:3, :3]) - np.pi / 2)) < DONE_HANDLE_RAD
             and tilt < DONE_TILT_RAD
         )
 
@@ -202,7 +197,7 @@ class CupBehaviour(Behaviour):
         self.set_phase(obs.t, "pick")
         self.cup_ref = cup.copy()
         yaw, self.turn, self.complete = plan_grasp(
-            handle_yaw(cup), self._azimuth(s, cup), self._azimuth(s, s["saucer_pose"]), self.wrist_roll_limit
+            handle_yaw(cup[:3, :3]), self._azimuth(s, cup), self._azimuth(s, s["saucer_pose"]), self.wrist_roll_limit
         )
         plan = self.new_plan(obs)
         T0 = plan.last.T
@@ -244,7 +239,7 @@ class CupBehaviour(Behaviour):
         # the planned turn, re-measured: the cup may have turned a little in the grasp
         turn = self.turn
         if self.complete:
-            turn += geo.wrap_angle(np.pi / 2 - handle_yaw(cup) - turn)
+            turn += geo.wrap_angle(np.pi / 2 - handle_yaw(cup[:3, :3]) - turn)
         else:  # turn in place and put it back down where it stood
             saucer_top = self.cup_ref[2, 3]
             saucer = geo.make_transform(np.eye(3), cup[:3, 3])
