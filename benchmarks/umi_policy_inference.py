@@ -1,16 +1,19 @@
 """Inference latency of the umi_diffusion policy network: one prediction = encoder + 16 DDIM steps.
 
-Three sizes, random weights, batch 1, one CPU thread (``torch.set_num_threads(1)``):
+Four sizes, random weights, batch 1, one CPU thread (``torch.set_num_threads(1)``):
 
-* ``small``: the CPU size that is trained and shipped (spatial-softmax CNN on two 96 px frames,
-  the shipped checkpoint's image size; U-Net 16/32/64);
+* ``compact``: the shipped checkpoint's size (spatial-softmax CNN on two 96 px frames, the
+  shipped image size; U-Net 32/64/128; the shipped checkpoint sees one frame, so this is an
+  upper bound of its cost);
+* ``small``: the smaller CPU size (the same CNN; U-Net 16/32/64);
 * ``tiny``: the test fixture (width-24 ViT, 32 px patches on 224 px; U-Net 8/16/32);
 * ``umi``: UMI's size (ViT-B/16 CLIP on two 224 px frames; U-Net 256/512/1024, step embedding 128).
 
-Prints the median and 99th percentile per size and the ratio ``umi / small`` measured in the
-same run. ``--device cuda`` times the same networks on a GPU (threads do not apply there).
+Prints the median and 99th percentile per size and the ratios ``umi / compact`` and
+``umi / small`` measured in the same run. ``--device cuda`` times the same networks on a GPU (threads do not apply there).
 
-    python benchmarks/umi_policy_inference.py [--runs-small 200] [--runs-tiny 200] [--runs-umi 12] [--device cpu]
+    python benchmarks/umi_policy_inference.py [--runs-compact 200] [--runs-small 200] [--runs-tiny 200]
+        [--runs-umi 12] [--device cpu]
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ WARMUP_RUNS = 2
 
 
 #: image size [px] each network is timed at
-IMAGE_SIZES = {"small": 96, "tiny": 224, "umi": 224}
+IMAGE_SIZES = {"compact": 96, "small": 96, "tiny": 224, "umi": 224}
 
 
 def time_predictions(size: str, runs: int, device: str) -> tuple[np.ndarray, int]:
@@ -54,6 +57,7 @@ def time_predictions(size: str, runs: int, device: str) -> tuple[np.ndarray, int
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs-compact", type=int, default=200)
     parser.add_argument("--runs-small", type=int, default=200)
     parser.add_argument("--runs-tiny", type=int, default=200)
     parser.add_argument("--runs-umi", type=int, default=12)
@@ -61,15 +65,17 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     results = {}
-    for size, runs in (("small", args.runs_small), ("tiny", args.runs_tiny), ("umi", args.runs_umi)):
+    sizes = (("compact", args.runs_compact), ("small", args.runs_small), ("tiny", args.runs_tiny), ("umi", args.runs_umi))
+    for size, runs in sizes:
         t, n_params = time_predictions(size, runs, args.device)
         results[size] = t
         print(
-            f"{size:5s} {n_params / 1e6:8.2f} M params  {runs:4d} runs  median {1e3 * np.median(t):9.2f} ms  "
+            f"{size:7s} {n_params / 1e6:8.2f} M params  {runs:4d} runs  median {1e3 * np.median(t):9.2f} ms  "
             f"p99 {1e3 * np.percentile(t, 99):9.2f} ms"
         )
-    ratio = np.median(results["umi"]) / np.median(results["small"])
-    print(f"ratio umi/small (median): {ratio:.1f}x  [device {args.device}, {torch.get_num_threads()} thread(s)]")
+    for base in ("compact", "small"):
+        ratio = np.median(results["umi"]) / np.median(results[base])
+        print(f"ratio umi/{base} (median): {ratio:.1f}x  [device {args.device}, {torch.get_num_threads()} thread(s)]")
     return 0
 
 

@@ -61,6 +61,10 @@ class RunSection(BaseModel):
     episode_length_s: float | None = Field(None, gt=0, description="override the task's episode length [s]")
     smoothing_window_s: float = Field(0.1, ge=0, description="trajectory merge cross-fade [s] (push: 0.3)")
     policy_latency_s: float = Field(0.0, ge=0, description="simulated policy inference time [s]")
+    start_at_ready_pose: bool = Field(
+        False, description="move the TCP to the task's ready pose before the policy starts (a policy trained on "
+        "hand-held demonstrations, run on a robot that starts elsewhere; see core.runtime.ready_pose)"
+    )
 
 
 class RunConfig(BaseModel):

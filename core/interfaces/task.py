@@ -10,6 +10,8 @@ Invariants (checked by :mod:`core.testing.task`):
 * ``reset(scene, rng)`` randomises the objects reproducibly from ``rng`` only.
 * ``success(scene)`` is a pure function of the simulation state.
 * ``required_capabilities`` are checked against the embodiment before anything runs.
+* ``ready_tcp_pose()`` (optional) is where a hand-held gripper starts, ``T_task_tcp``: the first
+  view a policy trained on such demonstrations expects (``[run] start_at_ready_pose``).
 * ``set_object_pose(scene, name, T)`` (optional) puts the object whose pose
   ``privileged_state`` reports as ``name`` at ``T``: reading it back gives ``T``.
 """
@@ -56,6 +58,11 @@ class Task(ABC):
     def privileged_state(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, np.ndarray]:
         """Ground-truth object state in the task frame, for scripted experts."""
         return {}
+
+    def ready_tcp_pose(self) -> np.ndarray | None:
+        """``(4, 4)`` TCP pose in the task frame episodes start from when the run config asks for
+        it (:mod:`core.runtime.ready_pose`); None: the task has none."""
+        return None
 
     def set_object_pose(self, model: mujoco.MjModel, data: mujoco.MjData, name: str, T_task_object: np.ndarray) -> None:
         """Teleport the object whose ``(4, 4)`` pose :meth:`privileged_state` reports as ``name`` to

@@ -9,9 +9,11 @@ from collections.abc import Callable
 from pathlib import Path
 
 from core.config import ResolvedRun
+from core.errors import ConfigError
 from core.registry import BuildContext
 from core.runtime.episode import Episode, EpisodeParts, EpisodeSettings
 from core.runtime.metrics import EpisodeResult, RunSummary
+from core.runtime.ready_pose import ReadyPoseFirst
 from core.runtime.safety import SafetyConfig
 
 
@@ -20,13 +22,19 @@ def build_parts(resolved: ResolvedRun, seed: int, run_dir: Path | None = None) -
     task_name = resolved.task.entry.name
     embodiment = resolved.embodiment.build(BuildContext(task_name=task_name, seed=seed, run_dir=run_dir))
     context = BuildContext(embodiment=embodiment, task_name=task_name, seed=seed, run_dir=run_dir)
-    return EpisodeParts(
+    parts = EpisodeParts(
         embodiment=embodiment,
         controller=resolved.controller.build(context),
         odometry=resolved.odometry.build(context),
         policy=resolved.policy.build(context),
         task=resolved.task.build(context),
     )
+    if resolved.config.run.start_at_ready_pose:
+        T_task_ready = parts.task.ready_tcp_pose()
+        if T_task_ready is None:
+            raise ConfigError(f"[run] start_at_ready_pose: task {task_name!r} has no ready pose; remove the option")
+        parts.policy = ReadyPoseFirst(parts.policy, T_task_ready)
+    return parts
 
 
 def run_episodes(

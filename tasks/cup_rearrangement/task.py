@@ -78,11 +78,15 @@ class CupRearrangementTask(Task):
     def robot_placement(self, embodiment: Embodiment) -> np.ndarray:
         return place_embodiment(
             embodiment,
-            T_task_tcp_start=geo.make_transform(R_TCP_DOWN, FLOATING_TCP_START),
+            T_task_tcp_start=self.ready_tcp_pose(),
             T_task_fixed_mount=geo.make_transform(np.eye(3), np.array([FIXED_MOUNT_X, 0.0, 0.0])),
             floor_xy_yaw=(-sc.TABLE_HALF_SIZE[0] - LEGGED_STANDOFF, 0.0, 0.0),
             floor_z_task=-self.options.table_height_m,
         )
+
+    def ready_tcp_pose(self) -> np.ndarray:
+        """Where the hand-held gripper starts: pointing down above the near half of the table."""
+        return geo.make_transform(R_TCP_DOWN, FLOATING_TCP_START)
 
     def _cache(self, model: mujoco.MjModel) -> dict[str, object]:
         if self._ids is None or self._ids["model"] is not model:

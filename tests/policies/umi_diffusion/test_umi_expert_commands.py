@@ -143,11 +143,11 @@ def test_the_expert_takes_over_while_the_learner_strays_and_hands_back_with_hyst
 def test_encoder_from_needs_no_pretraining_and_a_fitting_checkpoint(tmp_path):
     data = write_episodes(tmp_path / "d.zarr", [_episode(), _episode(offset=0.05)])
     with pytest.raises(ConfigError, match="encoder_pretrain_steps to 0"):
-        train_policy(data, tmp_path / "x.ckpt", steps=1, encoder_from="policies/umi_diffusion/assets/cup_small.ckpt",
+        train_policy(data, tmp_path / "x.ckpt", steps=1, encoder_from="policies/umi_diffusion/assets/cup_compact.ckpt",
                      encoder_pretrain_steps=5, log=None)  # fmt: skip
     with pytest.raises(ConfigError, match="does not fit this policy"):
         train_policy(data, tmp_path / "x.ckpt", steps=1, size="tiny",
-                     encoder_from="policies/umi_diffusion/assets/cup_small.ckpt", log=None)  # fmt: skip
+                     encoder_from="policies/umi_diffusion/assets/cup_compact.ckpt", log=None)  # fmt: skip
 
 
 @pytest.mark.parametrize("name", ["stream.zarr", "stream.zarr.zip"])
