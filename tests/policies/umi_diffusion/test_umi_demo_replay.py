@@ -52,7 +52,8 @@ def _replay(ds, inputs=None, episode_length_s=None, **options):
     ``(frame, network input batch)`` of every prediction."""
     cfg = load_config(CONFIG)
     opts = {"checkpoint": CHECKPOINT, "augmentation": "deterministic", "num_threads": 1} | options
-    cfg = cfg.model_copy(update={"run": cfg.run.model_copy(update={"seed": SEED}),
+    # the hand-held gripper starts at the ready pose: no move first, the policy object is the plugin's own
+    cfg = cfg.model_copy(update={"run": cfg.run.model_copy(update={"seed": SEED, "start_at_ready_pose": False}),
                                  "policy": PluginChoice(name="umi_diffusion", options=opts)})  # fmt: skip
     resolved = resolve(cfg, default_registry(), source=CONFIG)
     parts = build_parts(resolved, SEED)
