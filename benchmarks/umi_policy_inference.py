@@ -7,13 +7,15 @@ Four sizes, random weights, batch 1, one CPU thread (``torch.set_num_threads(1)`
   upper bound of its cost);
 * ``small``: the smaller CPU size (the same CNN; U-Net 16/32/64);
 * ``tiny``: the test fixture (width-24 ViT, 32 px patches on 224 px; U-Net 8/16/32);
-* ``umi``: UMI's size (ViT-B/16 CLIP on two 224 px frames; U-Net 256/512/1024, step embedding 128).
+* ``umi``: UMI's size (ViT-B/16 CLIP on two 224 px frames; U-Net 256/512/1024, step embedding 128);
 
-Prints the median and 99th percentile per size and the ratios ``umi / compact`` and
-``umi / small`` measured in the same run. ``--device cuda`` times the same networks on a GPU (threads do not apply there).
+then the network of ``--checkpoint`` (default: the shipped one) with its own weights and
+observation horizons. Prints the median and 99th percentile of each and the ratios
+``umi / compact`` and ``umi / small`` measured in the same run. ``--device cuda`` times the
+same networks on a GPU (threads do not apply there).
 
     python benchmarks/umi_policy_inference.py [--runs-compact 200] [--runs-small 200] [--runs-tiny 200]
-        [--runs-umi 12] [--device cpu]
+        [--runs-umi 12] [--device cpu] [--checkpoint CKPT]
 """
 
 from __future__ import annotations
@@ -26,11 +28,14 @@ import torch
 
 from policies.umi_diffusion.augment import ImageTransform
 from policies.umi_diffusion.fixtures import fixture_spec
+from policies.umi_diffusion.loader import load_model
 from policies.umi_diffusion.model import UmiDiffusionModel, parameter_count
 
 WARMUP_RUNS = 2
 
 
+#: the checkpoint `make demo` runs (timed with its own observation horizons)
+SHIPPED = "policies/umi_diffusion/assets/cup_compact.ckpt"
 #: image size [px] each network is timed at
 IMAGE_SIZES = {"compact": 96, "small": 96, "tiny": 224, "umi": 224}
 
@@ -39,8 +44,14 @@ def time_predictions(size: str, runs: int, device: str) -> tuple[np.ndarray, int
     """Per-prediction wall times [s] and the parameter count of the ``size`` network."""
     spec = fixture_spec(size, image_size=IMAGE_SIZES[size])
     torch.manual_seed(0)
-    gen = torch.Generator().manual_seed(0)
     model = UmiDiffusionModel(spec, ImageTransform(spec.augment, "deterministic")).to(device).eval()
+    return time_model(model, runs, device)
+
+
+def time_model(model: UmiDiffusionModel, runs: int, device: str) -> tuple[np.ndarray, int]:
+    """Per-prediction wall times [s] of ``model`` on random observations, and its parameter count."""
+    spec = model.spec
+    gen = torch.Generator().manual_seed(0)
     obs = {k.name: torch.rand(1, k.horizon, *k.shape, device=device) for k in spec.obs}
     times = []
     for i in range(WARMUP_RUNS + runs):
@@ -62,6 +73,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs-tiny", type=int, default=200)
     parser.add_argument("--runs-umi", type=int, default=12)
     parser.add_argument("--device", default="cpu")
+    parser.add_argument("--checkpoint", default=SHIPPED, help="also time this checkpoint's own network ('' to skip)")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     results = {}
@@ -73,6 +85,10 @@ def main(argv: list[str] | None = None) -> int:
             f"{size:7s} {n_params / 1e6:8.2f} M params  {runs:4d} runs  median {1e3 * np.median(t):9.2f} ms  "
             f"p99 {1e3 * np.percentile(t, 99):9.2f} ms"
         )
+    if args.checkpoint:
+        t, n_params = time_model(load_model(args.checkpoint, args.device)[0], args.runs_compact, args.device)
+        print(f"shipped {n_params / 1e6:8.2f} M params  {args.runs_compact:4d} runs  median {1e3 * np.median(t):9.2f} ms  "
+              f"p99 {1e3 * np.percentile(t, 99):9.2f} ms  ({args.checkpoint})")  # fmt: skip
     for base in ("compact", "small"):
         ratio = np.median(results["umi"]) / np.median(results[base])
         print(f"ratio umi/{base} (median): {ratio:.1f}x  [device {args.device}, {torch.get_num_threads()} thread(s)]")
