@@ -20,7 +20,7 @@ from core.runtime.zero_shot import DEFAULT_EMBODIMENTS, table, zero_shot
 ROOT = Path(__file__).resolve().parent.parent
 DEMO_RUNS = (
     ("configs/cup_umi_gripper.toml", 3),
-    ("configs/cup_umi_diffusion.toml", 2),
+    ("configs/cup_umi_diffusion.toml", 5),
 )
 
 
