@@ -62,7 +62,7 @@ class ReadyPoseFirst(PolicyWrapper):
     def _offsets(self, T_task_tcp: np.ndarray) -> tuple[float, float]:
         """Distance [m] and rotation angle [rad] from ``T_task_tcp`` to the ready pose."""
         d = float(np.linalg.norm(self.T_task_ready[:3, 3] - T_task_tcp[:3, 3]))
-        a = float(np.linalg.norm(geo.matrix_to_rotvec(T_task_tcp[:3, :3].T @ self.T_task_ready[:3, :3])))
+        a = float(geo.geodesic_angle(T_task_tcp[:3, :3], self.T_task_ready[:3, :3]))
         return d, a
 
     def _ready(self, obs: Observation) -> bool:
@@ -90,9 +90,7 @@ class ReadyPoseFirst(PolicyWrapper):
         d, a = self._offsets(obs.T_task_tcp)
         duration = max(MIN_MOVE_S, d / self.speed_m_s, a / self.turn_rad_s)
         s = np.linspace(0.0, 1.0, MOVE_WAYPOINTS)
-        s_smooth = s * s * (3.0 - 2.0 * s)  # smoothstep: starts and ends at rest
-        p0, q0 = geo.transform_to_pose(obs.T_task_tcp)
-        p1, q1 = geo.transform_to_pose(self.T_task_ready)
-        positions = p0 + s_smooth[:, None] * (p1 - p0)
-        quats = np.stack([geo.quat_slerp(q0, q1, float(k)) for k in s_smooth])
-        return Trajectory(obs.t + duration * s, positions, quats, np.full(MOVE_WAYPOINTS, obs.gripper_width), frame="task")
+        line = Trajectory.from_transforms(np.array([0.0, 1.0]), np.stack([obs.T_task_tcp, self.T_task_ready]),
+                                          np.full(2, obs.gripper_width))  # fmt: skip
+        along = line.resample(s * s * (3.0 - 2.0 * s))  # lerp + slerp at smoothstep times: starts and ends at rest
+        return Trajectory(obs.t + duration * s, along.positions, along.quats, along.gripper, frame="task")
