@@ -10,9 +10,12 @@ Four sizes, random weights, batch 1, one CPU thread (``torch.set_num_threads(1)`
 * ``umi``: UMI's size (ViT-B/16 CLIP on two 224 px frames; U-Net 256/512/1024, step embedding 128);
 
 then the network of ``--checkpoint`` (default: the shipped one) with its own weights and
-observation horizons. Prints the median and 99th percentile of each and the ratios
-``umi / compact`` and ``umi / small`` measured in the same run. ``--device cuda`` times the
-same networks on a GPU (threads do not apply there).
+observation horizons. Each is timed twice: eager PyTorch (the baseline), and with the U-Net
+traced by TorchScript (what the policy plugin runs by default, ``torchscript = true``;
+traced.py). Prints the median and 99th percentile of each, the speed-up of the trace, the
+ratios ``umi / compact`` and ``umi / small`` measured in the same run, and whether the shipped
+checkpoint meets the 50 ms target. ``--device cuda`` times the same networks on a GPU (threads
+do not apply there).
 
     python benchmarks/umi_policy_inference.py [--runs-compact 200] [--runs-small 200] [--runs-tiny 200]
         [--runs-umi 12] [--device cpu] [--checkpoint CKPT]
@@ -36,20 +39,25 @@ WARMUP_RUNS = 2
 
 #: the checkpoint `make demo` runs (timed with its own observation horizons)
 SHIPPED = "policies/umi_diffusion/assets/cup_compact.ckpt"
+#: the CPU-size policy's latency target [s] (encoder + 16 DDIM steps)
+TARGET_S = 0.050
 #: image size [px] each network is timed at
 IMAGE_SIZES = {"compact": 96, "small": 96, "tiny": 224, "umi": 224}
 
 
-def time_predictions(size: str, runs: int, device: str) -> tuple[np.ndarray, int]:
+def time_predictions(size: str, runs: int, device: str, traced: bool) -> tuple[np.ndarray, int]:
     """Per-prediction wall times [s] and the parameter count of the ``size`` network."""
     spec = fixture_spec(size, image_size=IMAGE_SIZES[size])
     torch.manual_seed(0)
     model = UmiDiffusionModel(spec, ImageTransform(spec.augment, "deterministic")).to(device).eval()
-    return time_model(model, runs, device)
+    return time_model(model, runs, device, traced)
 
 
-def time_model(model: UmiDiffusionModel, runs: int, device: str) -> tuple[np.ndarray, int]:
-    """Per-prediction wall times [s] of ``model`` on random observations, and its parameter count."""
+def time_model(model: UmiDiffusionModel, runs: int, device: str, traced: bool) -> tuple[np.ndarray, int]:
+    """Per-prediction wall times [s] of ``model`` on random observations (with the U-Net traced by
+    TorchScript when ``traced``; the trace is made before the clock starts), and its parameter count."""
+    if traced:
+        model.trace_denoiser()
     spec = model.spec
     gen = torch.Generator().manual_seed(0)
     obs = {k.name: torch.rand(1, k.horizon, *k.shape, device=device) for k in spec.obs}
@@ -78,20 +86,28 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     results = {}
     sizes = (("compact", args.runs_compact), ("small", args.runs_small), ("tiny", args.runs_tiny), ("umi", args.runs_umi))
-    for size, runs in sizes:
-        t, n_params = time_predictions(size, runs, args.device)
-        results[size] = t
-        print(
-            f"{size:7s} {n_params / 1e6:8.2f} M params  {runs:4d} runs  median {1e3 * np.median(t):9.2f} ms  "
-            f"p99 {1e3 * np.percentile(t, 99):9.2f} ms"
-        )
+    networks = [*sizes, ("shipped", args.runs_compact)] if args.checkpoint else list(sizes)
+    for name, runs in networks:
+        for traced in (False, True):
+            if name == "shipped":
+                t, n_params = time_model(load_model(args.checkpoint, args.device)[0], runs, args.device, traced)
+            else:
+                t, n_params = time_predictions(name, runs, args.device, traced)
+            results[name, traced] = t
+            print(f"{name:7s} {'traced' if traced else 'eager ':6s} {n_params / 1e6:8.2f} M params  {runs:4d} runs  "
+                  f"median {1e3 * np.median(t):9.2f} ms  p99 {1e3 * np.percentile(t, 99):9.2f} ms"
+                  + (f"  ({args.checkpoint})" if name == "shipped" else ""), flush=True)  # fmt: skip
+        speedup = np.median(results[name, False]) / np.median(results[name, True])
+        print(f"{name:7s} traced / eager: {speedup:.2f}x faster (median)")
+    for traced in (False, True):
+        for base in ("compact", "small"):
+            ratio = np.median(results["umi", traced]) / np.median(results[base, traced])
+            print(f"ratio umi/{base} (median, {'traced' if traced else 'eager'}): {ratio:.1f}x  "
+                  f"[device {args.device}, {torch.get_num_threads()} thread(s)]")
     if args.checkpoint:
-        t, n_params = time_model(load_model(args.checkpoint, args.device)[0], args.runs_compact, args.device)
-        print(f"shipped {n_params / 1e6:8.2f} M params  {args.runs_compact:4d} runs  median {1e3 * np.median(t):9.2f} ms  "
-              f"p99 {1e3 * np.percentile(t, 99):9.2f} ms  ({args.checkpoint})")  # fmt: skip
-    for base in ("compact", "small"):
-        ratio = np.median(results["umi"]) / np.median(results[base])
-        print(f"ratio umi/{base} (median): {ratio:.1f}x  [device {args.device}, {torch.get_num_threads()} thread(s)]")
+        median = np.median(results["shipped", True])
+        verdict = "met" if median <= TARGET_S else "NOT met"
+        print(f"target {1e3 * TARGET_S:.0f} ms for the shipped checkpoint (traced, median {1e3 * median:.1f} ms): {verdict}")
     return 0
 
 

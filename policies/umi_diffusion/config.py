@@ -52,3 +52,8 @@ class UmiDiffusionOptions(BaseModel):
         None, gt=0, description="override the action step spacing [s] (default: from the checkpoint; warns)"
     )
     num_threads: int | None = Field(None, ge=1, description="torch CPU threads (None: leave torch's setting)")
+    torchscript: bool = Field(
+        True,
+        description="run the U-Net's DDIM steps through a TorchScript trace (same samples to float round-off, "
+        "about 2x faster on a CPU); false: eager PyTorch",
+    )

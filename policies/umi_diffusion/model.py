@@ -27,6 +27,7 @@ from policies.umi_diffusion.ddim import DDIMSampler
 from policies.umi_diffusion.encoder import build_encoder
 from policies.umi_diffusion.normalizer import LinearNormalizer
 from policies.umi_diffusion.spec import PolicySpec
+from policies.umi_diffusion.traced import TracedDenoiser
 from policies.umi_diffusion.unet import ConditionalUnet1D
 
 #: std of the extra noise added to the training noise (UMI's ``input_pertub``, DDPM-IP)
@@ -93,6 +94,33 @@ class UmiDiffusionModel(nn.Module):
         self.model = ConditionalUnet1D(spec.unet)
         self.normalizer = LinearNormalizer(spec.normalizer_dims, spec.normalizer_stats)
         self.sampler = DDIMSampler(spec.scheduler, spec.num_inference_steps)
+        self._traced: TracedDenoiser | None = None
+
+    def trace_denoiser(self, batch_size: int = 1) -> None:
+        """Run :meth:`predict_action`'s DDIM steps through TorchScript traces of the U-Net
+        (traced.py): the same samples to float round-off, about twice as fast on a CPU at batch 1.
+        The trace for ``batch_size`` is made now. The traces hold the current weights; training
+        mode, moving the model or loading weights drops them (call this again after)."""
+        self._traced = TracedDenoiser(self.model)
+        self._traced.warm_up(batch_size, self.spec.action_horizon, self.spec.action_dim, self.model.cfg.global_cond_dim)
+
+    @property
+    def traced(self) -> bool:
+        """Whether :meth:`predict_action` runs the traced U-Net."""
+        return self._traced is not None
+
+    def train(self, mode: bool = True) -> UmiDiffusionModel:
+        if mode:
+            self._traced = None
+        return super().train(mode)
+
+    def _apply(self, fn, *args, **kwargs):  # to(), cuda(), half(), ...: the traces hold the old tensors
+        self._traced = None
+        return super()._apply(fn, *args, **kwargs)
+
+    def load_state_dict(self, *args, **kwargs):
+        self._traced = None
+        return super().load_state_dict(*args, **kwargs)
 
     def set_num_inference_steps(self, n: int) -> None:
         self.sampler = DDIMSampler(self.spec.scheduler, n)
@@ -132,8 +160,9 @@ class UmiDiffusionModel(nn.Module):
         # samples on every device
         shape = (b, self.spec.action_horizon, self.spec.action_dim)
         x = torch.randn(shape, generator=generator, dtype=cond.dtype).to(cond.device)
+        denoise = self._traced if self._traced is not None and not self.training else self.model.denoise
         for t in self.sampler.timesteps.tolist():
-            eps = self.model(x, torch.tensor(t, device=cond.device), cond)
+            eps = denoise(x, torch.full((b,), t, dtype=torch.int64, device=cond.device), cond)
             x = self.sampler.step(eps, t, x)
         return self.normalizer.field("action").unnormalize(x)
 

@@ -174,10 +174,15 @@ class ConditionalUnet1D(nn.Module):
 
     def forward(self, sample: torch.Tensor, timestep: torch.Tensor | int, global_cond: torch.Tensor) -> torch.Tensor:
         """``sample`` ``(B, T, A)``, ``timestep`` scalar or ``(B,)``, ``global_cond`` ``(B, G)`` -> ``(B, T, A)``."""
-        x = sample.transpose(1, 2)
         t = torch.as_tensor(timestep, device=sample.device)
         t = t.reshape(-1).expand(sample.shape[0]) if t.numel() == 1 else t
-        cond = torch.cat([self.diffusion_step_encoder(t), global_cond], dim=-1)
+        return self.denoise(sample, t, global_cond)
+
+    def denoise(self, sample: torch.Tensor, timesteps: torch.Tensor, global_cond: torch.Tensor) -> torch.Tensor:
+        """:meth:`forward` with one timestep per sample, ``timesteps`` ``(B,)``: no Python branch on
+        tensor values, so a TorchScript trace of it holds for every timestep (see traced.py)."""
+        x = sample.transpose(1, 2)
+        cond = torch.cat([self.diffusion_step_encoder(timesteps), global_cond], dim=-1)
         skips = []
         for res1, res2, down in self.down_modules:
             x = res2(res1(x, cond), cond)
