@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import os
 import shutil
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -187,6 +188,9 @@ def write_episodes(
     return Path(path)
 
 
+#: camera frames copied at a time by :func:`open_datasets` (about 230 MB of 96 px frames)
+IMAGE_READ_FRAMES = 8192
+
 @dataclass
 class UmiDataset:
     """The arrays of a UMI-layout dataset, loaded into memory (``open_dataset``)."""
@@ -212,13 +216,17 @@ class UmiDataset:
         return np.stack([starts[idx], self.episode_ends[idx]], axis=-1)
 
 
+def _open_store(path: Path) -> zarr.storage.BaseStore:
+    if not path.exists():
+        raise CheckpointError(f"dataset {path} does not exist")
+    return zarr.ZipStore(str(path), mode="r") if path.suffix == ".zip" else zarr.DirectoryStore(str(path))
+
+
 def open_dataset(path: str | os.PathLike, images: bool = True) -> UmiDataset:
     """Read a UMI-layout zarr (directory or ``.zip``); errors name the missing array. Without
     ``images`` the camera frames are not read (``images`` is then ``(N, 0, 0, 3)``): the poses alone."""
     path = Path(path)
-    if not path.exists():
-        raise CheckpointError(f"dataset {path} does not exist")
-    store = zarr.ZipStore(str(path), mode="r") if path.suffix == ".zip" else zarr.DirectoryStore(str(path))
+    store = _open_store(path)
     try:
         root = zarr.open_group(store=store, mode="r")
         for group, keys in (("meta", ("episode_ends",)), ("data", DATA_KEYS)):
@@ -265,6 +273,36 @@ def open_dataset(path: str | os.PathLike, images: bool = True) -> UmiDataset:
         if len(arr) != n:
             raise CheckpointError(f"dataset {path}: data/{name} has {len(arr)} frames, meta/episode_ends says {n}")
     return out
+
+
+def open_datasets(paths: Sequence[str | os.PathLike], images: bool = True) -> UmiDataset:
+    """The datasets at ``paths`` as one (:func:`concatenate` of :func:`open_dataset`), each camera
+    frame read once, straight into the one image array: memory peaks at the frames' total
+    (12.8 GB for 465,000 frames of 96 px), where concatenating loaded datasets needs twice that."""
+    paths = [Path(p) for p in paths]
+    parts = [open_dataset(p, images=False) for p in paths]
+    ds = concatenate(parts)
+    if not images:
+        return ds
+    frames: np.ndarray | None = None
+    at = 0
+    for path, part in zip(paths, parts):
+        store = _open_store(path)
+        try:
+            camera = zarr.open_group(store=store, mode="r")["data/camera0_rgb"]
+            if frames is None:
+                frames = np.empty((len(ds), *camera.shape[1:]), dtype=camera.dtype)
+            elif tuple(camera.shape[1:]) != frames.shape[1:]:
+                raise CheckpointError(f"datasets have different image shapes {[frames.shape[1:], tuple(camera.shape[1:])]}; "
+                                      "collect them with one --image-size")  # fmt: skip
+            for start in range(0, len(part), IMAGE_READ_FRAMES):
+                end = min(start + IMAGE_READ_FRAMES, len(part))
+                frames[at + start : at + end] = camera[start:end]
+        finally:
+            store.close()
+        at += len(part)
+    ds.images = frames
+    return ds
 
 
 def concatenate(datasets: list[UmiDataset]) -> UmiDataset:

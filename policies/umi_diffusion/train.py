@@ -46,7 +46,7 @@ from omegaconf import OmegaConf
 from core.errors import ConfigError
 from policies.umi_diffusion.augment import ImageTransform
 from policies.umi_diffusion.checkpoint_writer import write_umi_checkpoint
-from policies.umi_diffusion.dataset import concatenate, make_sample, open_dataset, sample_batch
+from policies.umi_diffusion.dataset import make_sample, open_datasets, sample_batch
 from policies.umi_diffusion.fixtures import SIZES, fixture_cfg
 from policies.umi_diffusion.interpolation import resolve_config
 from policies.umi_diffusion.loader import load_model
@@ -237,7 +237,7 @@ def train_policy(
                           "encoder_pretrain_objects too")  # fmt: skip
     t0 = time.perf_counter()
     paths = [dataset] if isinstance(dataset, (str, os.PathLike)) else list(dataset)
-    ds = concatenate([open_dataset(p) for p in paths])
+    ds = open_datasets(paths)
     if not use_commands:
         ds = replace(ds, commanded_T_task_tcp=None, commanded_gripper_width=None)
     if log is not None:
@@ -269,7 +269,7 @@ def train_policy(
         if encoder_from is not None:
             copy_encoder(model, encoder_from, dev)
         elif views_paths:
-            views = concatenate([open_dataset(p) for p in views_paths])
+            views = open_datasets(views_paths)
             if views.images.shape[1:] != ds.images.shape[1:]:
                 raise ConfigError(f"views are {views.images.shape[1:]} images, the demonstrations {ds.images.shape[1:]}: "
                                   "collect them with one --image-size")  # fmt: skip

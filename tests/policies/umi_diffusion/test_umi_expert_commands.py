@@ -20,6 +20,7 @@ from policies.umi_diffusion.dataset import (
     concatenate,
     make_sample,
     open_dataset,
+    open_datasets,
     write_episodes,
 )
 from policies.umi_diffusion.expert_commands import CommandRecorder, ShadowedPolicy
@@ -82,6 +83,31 @@ def test_concatenation_offsets_episodes_and_drops_commands_unless_all_have_them(
     assert list(ab.episode_bounds()[75]) == [70, 90]
     abc = concatenate([a, b, c])
     assert abc.commanded_T_task_tcp is None and list(abc.episode_ends) == [40, 70, 90, 100]
+
+
+def test_open_datasets_equals_concatenating_the_loaded_ones(tmp_path, monkeypatch):
+    rng = np.random.default_rng(0)
+    paths = []
+    for name, n in (("a", 25), ("b", 7), ("c", 13)):
+        ep = _episode(n=n, offset=0.01 * n)
+        ep["camera0_rgb"] = rng.integers(0, 256, ep["camera0_rgb"].shape, dtype=np.uint8)
+        paths.append(write_episodes(tmp_path / f"{name}.zarr", [ep]))
+    # frames are copied in slices smaller than a dataset, so the slice bookkeeping is exercised
+    monkeypatch.setattr("policies.umi_diffusion.dataset.IMAGE_READ_FRAMES", 4)
+    one = open_datasets(paths)
+    want = concatenate([open_dataset(p) for p in paths])
+    assert list(one.episode_ends) == list(want.episode_ends) == [25, 32, 45]
+    np.testing.assert_array_equal(one.images, want.images)
+    np.testing.assert_array_equal(one.T_task_tcp, want.T_task_tcp)
+    np.testing.assert_array_equal(one.commanded_T_task_tcp, want.commanded_T_task_tcp)
+    assert open_datasets(paths, images=False).images.shape == (45, 0, 0, 3)
+    ep = _episode(n=5)
+    ep["camera0_rgb"] = np.zeros((5, 16, 16, 3), np.uint8)
+    other = write_episodes(tmp_path / "other.zarr", [ep])
+    with pytest.raises(CheckpointError, match="different image shapes"):
+        open_datasets([paths[0], other])
+    with pytest.raises(CheckpointError, match="does not exist"):
+        open_datasets([paths[0], tmp_path / "missing.zarr"])
 
 
 class _Expert(TrajectoryPolicy):
