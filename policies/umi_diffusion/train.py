@@ -219,7 +219,14 @@ def train_policy(
     DAgger rounds). Their expert commands are the actions when all have them and
     ``use_commands`` is set (:mod:`.expert_commands`), else the measured poses, as UMI.
     ``encoder_from`` (a checkpoint of the same size) supplies a pre-trained image encoder: it is
-    copied, frozen and the U-Net trains on its cached features, with no pre-training stage."""
+    copied, frozen and the U-Net trains on its cached features, with no pre-training stage.
+    ``steps = 0`` with ``encoder_pretrain_steps`` is the encoder-only mode: the checkpoint holds
+    the pre-trained encoder and an untrained U-Net, to be probed or to seed ``encoder_from``."""
+    if steps < 0:
+        raise ConfigError(f"steps must be >= 0, got {steps}")
+    if steps == 0 and not encoder_pretrain_steps:
+        raise ConfigError("steps = 0 trains nothing: it is the encoder-only mode, for use with encoder_pretrain_steps "
+                          "(the checkpoint then seeds encoder_from); give steps > 0 to train the U-Net")  # fmt: skip
     if low_dim_noise < 0:
         raise ConfigError(f"low_dim_noise must be >= 0, got {low_dim_noise}")
     if save_every is not None and save_every < 1:
@@ -285,8 +292,9 @@ def train_policy(
                              rotations=encoder_pretrain_rotations,
                              objects=objects)  # fmt: skip
         model.obs_encoder.requires_grad_(False)
-        features = standardise_features(model, cached_features(model, ds, dev, log=log))
-        cached = CachedSamples(model, ds, features, log=log)
+        if steps:  # (encoder-only mode: no U-Net training, nothing to cache)
+            features = standardise_features(model, cached_features(model, ds, dev, log=log))
+            cached = CachedSamples(model, ds, features, log=log)
     ema = copy.deepcopy(model).eval()
     params = [p for p in model.parameters() if p.requires_grad]
     opt = torch.optim.AdamW(params, lr=lr, betas=BETAS, eps=ADAM_EPS, weight_decay=WEIGHT_DECAY)

@@ -15,7 +15,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("dataset", type=Path, nargs="+",
                         help="UMI-layout zarr dataset(s) from `mobilize collect` (several: their episodes are pooled)")
     parser.add_argument("out", type=Path, help="output checkpoint (.ckpt, UMI format)")
-    parser.add_argument("--steps", type=int, default=1000, help="optimiser steps")
+    parser.add_argument("--steps", type=int, default=1000,
+                        help="optimiser steps of the U-Net; 0 with --encoder-pretrain-steps: only pre-train the encoder "
+                             "(the checkpoint then seeds --encoder-from)")
     parser.add_argument("--batch-size", type=int, default=16)
     parser.add_argument("--save-every", type=int, help="also write the checkpoint every N steps")
     parser.add_argument("--slim", action="store_true",

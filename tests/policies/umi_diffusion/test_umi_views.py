@@ -17,6 +17,7 @@ from embodiments.umi_gripper.geometry import WRIST_CAMERA_FOVY
 from policies.umi_diffusion.augment import ImageTransform
 from policies.umi_diffusion.dataset import UmiDataset, make_sample, open_dataset, write_episodes
 from policies.umi_diffusion.fixtures import fixture_spec
+from policies.umi_diffusion.loader import load_model
 from policies.umi_diffusion.model import UmiDiffusionModel
 from policies.umi_diffusion.pretrain import object_targets, parse_objects, pretrain_encoder_on_views
 from policies.umi_diffusion.train import fit_normalizer, train_policy
@@ -264,3 +265,45 @@ def test_pretraining_on_views_fits_object_poses_from_images_alone(reference, tmp
     with pytest.raises(ConfigError, match="encoder_pretrain_objects too"):
         train_policy(demos, tmp_path / "q.ckpt", steps=1, size="small", encoder_pretrain_steps=3,
                      encoder_pretrain_views=[views_path], log=None)  # fmt: skip
+
+
+def test_encoder_only_mode_writes_the_pre_trained_encoder_that_encoder_from_copies(reference, tmp_path):
+    """``steps = 0`` with a pre-training stage: no U-Net step, no feature cache; the checkpoint's
+    encoder is the pre-trained one and seeds a U-Net training through ``encoder_from``."""
+    ref_path, _ = reference
+    views_path = tmp_path / "views.zarr"
+    assert main(["collect-views", "configs/cup_umi_gripper.toml", str(ref_path), str(views_path), "--scenes", "3",
+                 "--views-per-scene", "8", "--image-size", "32", "--seed", "710"]) == 0  # fmt: skip
+    views = open_dataset(views_path)
+    demos = write_episodes(tmp_path / "demos.zarr", [{**_reference_episode(9), "camera0_rgb": views.images[:20]}])
+    lines: list[str] = []
+    enc = tmp_path / "enc.ckpt"
+    result = train_policy(demos, enc, steps=0, size="small", encoder_pretrain_steps=5, encoder_pretrain_batch_size=4,
+                          encoder_pretrain_objects="cup_pose", encoder_pretrain_views=[views_path],
+                          log=lines.append)  # fmt: skip
+    assert result.steps == 0 and result.losses == []
+    assert not any(line.startswith("caching") or line.startswith("step ") for line in lines)
+    trained, _ = load_model(enc)
+    torch.manual_seed(0)  # train_policy's seed: the network as it was initialised there
+    fresh = UmiDiffusionModel(trained.spec)
+    for k, v in fresh.model.state_dict().items():  # the U-Net: untouched
+        torch.testing.assert_close(trained.model.state_dict()[k], v)
+    key = trained.spec.rgb_keys[0].name
+    got = trained.obs_encoder.key_model_map[key].state_dict()
+    init = fresh.obs_encoder.key_model_map[key].state_dict()
+    assert any(not torch.allclose(got[k], init[k]) for k in got)  # the encoder: pre-trained
+    # it seeds a U-Net training: the copied encoder's weights are the ones written (its output
+    # statistics, feature_mean / feature_std, are then set from the demonstrations' features)
+    out = tmp_path / "policy.ckpt"
+    train_policy(demos, out, steps=2, batch_size=4, size="small", encoder_from=enc, log=None)
+    copied = load_model(out)[0].obs_encoder.key_model_map[key].state_dict()
+    statistics = {"feature_mean", "feature_std"}
+    assert statistics <= set(got)
+    for k in got:
+        if k not in statistics:
+            torch.testing.assert_close(copied[k], got[k])
+    assert not torch.allclose(copied["feature_mean"], got["feature_mean"])
+    with pytest.raises(ConfigError, match="encoder-only mode"):
+        train_policy(demos, tmp_path / "x.ckpt", steps=0, size="small", log=None)
+    with pytest.raises(ConfigError, match="steps must be >= 0"):
+        train_policy(demos, tmp_path / "x.ckpt", steps=-1, size="small", log=None)
