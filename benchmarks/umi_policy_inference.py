@@ -10,12 +10,13 @@ Four sizes, random weights, batch 1, one CPU thread (``torch.set_num_threads(1)`
 * ``umi``: UMI's size (ViT-B/16 CLIP on two 224 px frames; U-Net 256/512/1024, step embedding 128);
 
 then the network of ``--checkpoint`` (default: the shipped one) with its own weights and
-observation horizons. Each is timed twice: eager PyTorch (the baseline), and with the U-Net
-traced by TorchScript (what the policy plugin runs by default, ``torchscript = true``;
-traced.py). Prints the median and 99th percentile of each, the speed-up of the trace, the
-ratios ``umi / compact`` and ``umi / small`` measured in the same run, and whether the shipped
-checkpoint meets the 50 ms target. ``--device cuda`` times the same networks on a GPU (threads
-do not apply there).
+observation horizons. Each is timed with every runtime of the U-Net (compiled.py): eager
+PyTorch (the baseline), TorchScript, and ONNX Runtime (CPU only; what the policy plugin runs by
+default there, ``denoiser_runtime = "auto"``); the graphs are made before the clock starts.
+Prints the median and 99th percentile of each, each runtime's speed-up over eager, the ratios
+``umi / compact`` and ``umi / small`` measured in the same run, and whether the shipped
+checkpoint meets the 50 ms target with the default runtime. ``--device cuda`` times the same
+networks on a GPU (threads do not apply there; no ONNX Runtime).
 
     python benchmarks/umi_policy_inference.py [--runs-compact 200] [--runs-small 200] [--runs-tiny 200]
         [--runs-umi 12] [--device cpu] [--checkpoint CKPT]
@@ -45,19 +46,20 @@ TARGET_S = 0.050
 IMAGE_SIZES = {"compact": 96, "small": 96, "tiny": 224, "umi": 224}
 
 
-def time_predictions(size: str, runs: int, device: str, traced: bool) -> tuple[np.ndarray, int]:
+def time_predictions(size: str, runs: int, device: str, runtime: str) -> tuple[np.ndarray, int]:
     """Per-prediction wall times [s] and the parameter count of the ``size`` network."""
     spec = fixture_spec(size, image_size=IMAGE_SIZES[size])
     torch.manual_seed(0)
     model = UmiDiffusionModel(spec, ImageTransform(spec.augment, "deterministic")).to(device).eval()
-    return time_model(model, runs, device, traced)
+    return time_model(model, runs, device, runtime)
 
 
-def time_model(model: UmiDiffusionModel, runs: int, device: str, traced: bool) -> tuple[np.ndarray, int]:
-    """Per-prediction wall times [s] of ``model`` on random observations (with the U-Net traced by
-    TorchScript when ``traced``; the trace is made before the clock starts), and its parameter count."""
-    if traced:
-        model.trace_denoiser()
+def time_model(model: UmiDiffusionModel, runs: int, device: str, runtime: str) -> tuple[np.ndarray, int]:
+    """Per-prediction wall times [s] of ``model`` on random observations with the U-Net run by
+    ``runtime`` (its graph is made before the clock starts), and its parameter count."""
+    model.compile_denoiser(runtime)
+    if model.denoiser_runtime != runtime:
+        raise RuntimeError(f"{runtime} could not compile the U-Net (see the warning above)")
     spec = model.spec
     gen = torch.Generator().manual_seed(0)
     obs = {k.name: torch.rand(1, k.horizon, *k.shape, device=device) for k in spec.obs}
@@ -87,27 +89,30 @@ def main(argv: list[str] | None = None) -> int:
     results = {}
     sizes = (("compact", args.runs_compact), ("small", args.runs_small), ("tiny", args.runs_tiny), ("umi", args.runs_umi))
     networks = [*sizes, ("shipped", args.runs_compact)] if args.checkpoint else list(sizes)
+    runtimes = ["eager", "torchscript"] + (["onnxruntime"] if args.device == "cpu" else [])
+    default = runtimes[-1]  # what denoiser_runtime = "auto" picks on this device
     for name, runs in networks:
-        for traced in (False, True):
+        for runtime in runtimes:
             if name == "shipped":
-                t, n_params = time_model(load_model(args.checkpoint, args.device)[0], runs, args.device, traced)
+                t, n_params = time_model(load_model(args.checkpoint, args.device)[0], runs, args.device, runtime)
             else:
-                t, n_params = time_predictions(name, runs, args.device, traced)
-            results[name, traced] = t
-            print(f"{name:7s} {'traced' if traced else 'eager ':6s} {n_params / 1e6:8.2f} M params  {runs:4d} runs  "
+                t, n_params = time_predictions(name, runs, args.device, runtime)
+            results[name, runtime] = t
+            print(f"{name:7s} {runtime:11s} {n_params / 1e6:8.2f} M params  {runs:4d} runs  "
                   f"median {1e3 * np.median(t):9.2f} ms  p99 {1e3 * np.percentile(t, 99):9.2f} ms"
                   + (f"  ({args.checkpoint})" if name == "shipped" else ""), flush=True)  # fmt: skip
-        speedup = np.median(results[name, False]) / np.median(results[name, True])
-        print(f"{name:7s} traced / eager: {speedup:.2f}x faster (median)")
-    for traced in (False, True):
+        for runtime in runtimes[1:]:
+            speedup = np.median(results[name, "eager"]) / np.median(results[name, runtime])
+            print(f"{name:7s} {runtime} / eager: {speedup:.2f}x faster (median)")
+    for runtime in runtimes:
         for base in ("compact", "small"):
-            ratio = np.median(results["umi", traced]) / np.median(results[base, traced])
-            print(f"ratio umi/{base} (median, {'traced' if traced else 'eager'}): {ratio:.1f}x  "
+            ratio = np.median(results["umi", runtime]) / np.median(results[base, runtime])
+            print(f"ratio umi/{base} (median, {runtime}): {ratio:.1f}x  "
                   f"[device {args.device}, {torch.get_num_threads()} thread(s)]")
     if args.checkpoint:
-        median = np.median(results["shipped", True])
+        median = np.median(results["shipped", default])
         verdict = "met" if median <= TARGET_S else "NOT met"
-        print(f"target {1e3 * TARGET_S:.0f} ms for the shipped checkpoint (traced, median {1e3 * median:.1f} ms): {verdict}")
+        print(f"target {1e3 * TARGET_S:.0f} ms for the shipped checkpoint ({default}, median {1e3 * median:.1f} ms): {verdict}")
     return 0
 
 

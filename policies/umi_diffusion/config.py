@@ -7,6 +7,10 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+#: how the policy runs the U-Net's DDIM steps (compiled.py); ``auto``: ONNX Runtime for float32
+#: weights on a CPU, TorchScript otherwise
+Runtime = Literal["auto", "onnxruntime", "torchscript", "eager"]
+
 
 class UmiDiffusionOptions(BaseModel):
     """Runs a UMI diffusion-policy checkpoint (``.ckpt`` as published, or a converted directory)."""
@@ -52,8 +56,9 @@ class UmiDiffusionOptions(BaseModel):
         None, gt=0, description="override the action step spacing [s] (default: from the checkpoint; warns)"
     )
     num_threads: int | None = Field(None, ge=1, description="torch CPU threads (None: leave torch's setting)")
-    torchscript: bool = Field(
-        True,
-        description="run the U-Net's DDIM steps through a TorchScript trace (same samples to float round-off, "
-        "about 2x faster on a CPU); false: eager PyTorch",
+    denoiser_runtime: Runtime = Field(
+        "auto",
+        description="what runs the U-Net's DDIM steps: 'onnxruntime' (about 4x eager PyTorch's speed on a CPU), "
+        "'torchscript' (about 2x), 'eager'; 'auto': onnxruntime on a CPU, torchscript on a GPU. "
+        "The same samples to float round-off",
     )

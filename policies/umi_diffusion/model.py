@@ -23,11 +23,12 @@ from torch import nn
 
 from core.errors import ConfigError
 from policies.umi_diffusion.augment import ImageTransform
+from policies.umi_diffusion.compiled import CompiledDenoiser, compiled_denoiser
+from policies.umi_diffusion.config import Runtime
 from policies.umi_diffusion.ddim import DDIMSampler
 from policies.umi_diffusion.encoder import build_encoder
 from policies.umi_diffusion.normalizer import LinearNormalizer
 from policies.umi_diffusion.spec import PolicySpec
-from policies.umi_diffusion.traced import TracedDenoiser
 from policies.umi_diffusion.unet import ConditionalUnet1D
 
 #: std of the extra noise added to the training noise (UMI's ``input_pertub``, DDPM-IP)
@@ -94,32 +95,35 @@ class UmiDiffusionModel(nn.Module):
         self.model = ConditionalUnet1D(spec.unet)
         self.normalizer = LinearNormalizer(spec.normalizer_dims, spec.normalizer_stats)
         self.sampler = DDIMSampler(spec.scheduler, spec.num_inference_steps)
-        self._traced: TracedDenoiser | None = None
+        self._compiled: CompiledDenoiser | None = None
 
-    def trace_denoiser(self, batch_size: int = 1) -> None:
-        """Run :meth:`predict_action`'s DDIM steps through TorchScript traces of the U-Net
-        (traced.py): the same samples to float round-off, about twice as fast on a CPU at batch 1.
-        The trace for ``batch_size`` is made now. The traces hold the current weights; training
-        mode, moving the model or loading weights drops them (call this again after)."""
-        self._traced = TracedDenoiser(self.model)
-        self._traced.warm_up(batch_size, self.spec.action_horizon, self.spec.action_dim, self.model.cfg.global_cond_dim)
+    def compile_denoiser(self, runtime: Runtime = "auto", batch_size: int = 1) -> None:
+        """Run :meth:`predict_action`'s DDIM steps through compiled graphs of the U-Net
+        (compiled.py; ``auto``: ONNX Runtime on a CPU, TorchScript elsewhere; ``eager``: none):
+        the same samples to float round-off, 2-4x faster on a CPU at batch 1. The graph for
+        ``batch_size`` is made now. The graphs hold the current weights; training mode, moving the
+        model or loading weights drops them (call this again after)."""
+        self._compiled = compiled_denoiser(self.model, runtime)
+        if self._compiled is not None:
+            self._compiled.warm_up(batch_size, self.spec.action_horizon, self.spec.action_dim,
+                                   self.model.cfg.global_cond_dim)  # fmt: skip
 
     @property
-    def traced(self) -> bool:
-        """Whether :meth:`predict_action` runs the traced U-Net."""
-        return self._traced is not None
+    def denoiser_runtime(self) -> str:
+        """What runs :meth:`predict_action`'s U-Net: ``onnxruntime``, ``torchscript`` or ``eager``."""
+        return self._compiled.runtime if self._compiled is not None else "eager"
 
     def train(self, mode: bool = True) -> UmiDiffusionModel:
         if mode:
-            self._traced = None
+            self._compiled = None
         return super().train(mode)
 
-    def _apply(self, fn, *args, **kwargs):  # to(), cuda(), half(), ...: the traces hold the old tensors
-        self._traced = None
+    def _apply(self, fn, *args, **kwargs):  # to(), cuda(), half(), ...: the graphs hold the old tensors
+        self._compiled = None
         return super()._apply(fn, *args, **kwargs)
 
     def load_state_dict(self, *args, **kwargs):
-        self._traced = None
+        self._compiled = None
         return super().load_state_dict(*args, **kwargs)
 
     def set_num_inference_steps(self, n: int) -> None:
@@ -160,7 +164,7 @@ class UmiDiffusionModel(nn.Module):
         # samples on every device
         shape = (b, self.spec.action_horizon, self.spec.action_dim)
         x = torch.randn(shape, generator=generator, dtype=cond.dtype).to(cond.device)
-        denoise = self._traced if self._traced is not None and not self.training else self.model.denoise
+        denoise = self._compiled if self._compiled is not None and not self.training else self.model.denoise
         for t in self.sampler.timesteps.tolist():
             eps = denoise(x, torch.full((b,), t, dtype=torch.int64, device=cond.device), cond)
             x = self.sampler.step(eps, t, x)

@@ -60,8 +60,7 @@ class UmiDiffusionPolicy(TrajectoryPolicy):
         self.model, self.spec = load_model(options.checkpoint, self.device, options.weights)
         self.model.obs_encoder.transform = ImageTransform(self.spec.augment, options.augmentation, self.transform_generator)
         self.model.set_num_inference_steps(options.num_inference_steps)
-        if options.torchscript:
-            self.model.trace_denoiser()
+        self.model.compile_denoiser(options.denoiser_runtime)
         self.rate_hz = options.rate_hz
         #: the widest gripper opening in the training actions [m] (the normaliser's statistics)
         stats = self.model.normalizer.field("action").input_stats

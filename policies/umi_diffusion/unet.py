@@ -180,7 +180,7 @@ class ConditionalUnet1D(nn.Module):
 
     def denoise(self, sample: torch.Tensor, timesteps: torch.Tensor, global_cond: torch.Tensor) -> torch.Tensor:
         """:meth:`forward` with one timestep per sample, ``timesteps`` ``(B,)``: no Python branch on
-        tensor values, so a TorchScript trace of it holds for every timestep (see traced.py)."""
+        tensor values, so a traced graph of it holds for every timestep (see compiled.py)."""
         x = sample.transpose(1, 2)
         cond = torch.cat([self.diffusion_step_encoder(timesteps), global_cond], dim=-1)
         skips = []
