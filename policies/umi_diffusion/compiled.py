@@ -3,7 +3,8 @@
 At batch 1 on a CPU, a DDIM step of the CPU-size U-Net costs mostly PyTorch's per-operation
 overhead (a few hundred small operations per step on tensors of a few thousand numbers), not
 arithmetic. A :class:`CompiledDenoiser` records the operations of
-:meth:`~.unet.ConditionalUnet1D.denoise` once per input shape and runs that graph instead:
+:meth:`~.unet.ConditionalUnet1D.denoise_with_film` once per input shape (the FiLM terms of
+all the DDIM steps are computed beforehand in one batch, :meth:`~.unet.ConditionalUnet1D.film`) and runs that graph instead:
 
 * :class:`OnnxRuntimeDenoiser` (``"onnxruntime"``, the default on a CPU): the U-Net exported to
   ONNX in memory (``torch.onnx.export`` of a trace; nothing is written to disk) and run by ONNX
@@ -44,28 +45,28 @@ from policies.umi_diffusion.unet import ConditionalUnet1D
 
 logger = logging.getLogger(__name__)
 
-#: ``(sample shape, condition shape, device, dtype)``: what one compiled graph is valid for
+#: ``(sample shape, FiLM terms' shape, device, dtype)``: what one compiled graph is valid for
 ShapeKey = tuple[tuple[int, ...], tuple[int, ...], torch.device, torch.dtype]
-#: ``denoise(sample (B, T, A), timesteps (B,) int64, global_cond (B, G)) -> (B, T, A)``
-Denoise = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
+#: ``denoise(sample (B, T, A), film (B, F)) -> (B, T, A)``
+Denoise = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 #: the ONNX operator set the export targets (ONNX Runtime 1.16 and newer run it)
 ONNX_OPSET = 17
 
 
 class _Denoise(nn.Module):
-    """``unet.denoise`` as a module's ``forward``: what the tracers record."""
+    """``unet.denoise_with_film`` as a module's ``forward``: what the tracers record."""
 
     def __init__(self, unet: ConditionalUnet1D) -> None:
         super().__init__()
         self.unet = unet
 
-    def forward(self, sample: torch.Tensor, timesteps: torch.Tensor, global_cond: torch.Tensor) -> torch.Tensor:
-        return self.unet.denoise(sample, timesteps, global_cond)
+    def forward(self, sample: torch.Tensor, film: torch.Tensor) -> torch.Tensor:
+        return self.unet.denoise_with_film(sample, film)
 
 
 class CompiledDenoiser:
-    """``denoise(sample (B, T, A), timesteps (B,) int64, global_cond (B, G)) -> (B, T, A)`` through
-    per-shape compiled graphs of ``unet`` (see the module docstring). Subclasses say how one graph
+    """``denoise(sample (B, T, A), film (B, F)) -> (B, T, A)``, ``unet.denoise_with_film`` through
+    per-shape compiled graphs (see the module docstring). Subclasses say how one graph
     is made (:meth:`_compile`)."""
 
     #: the runtime's name, as the policy option spells it
@@ -75,28 +76,27 @@ class CompiledDenoiser:
         self.unet = unet
         self._graphs: dict[ShapeKey, Denoise | None] = {}  # None: this shape runs eager
 
-    def __call__(self, sample: torch.Tensor, timesteps: torch.Tensor, global_cond: torch.Tensor) -> torch.Tensor:
-        key = (tuple(sample.shape), tuple(global_cond.shape), sample.device, sample.dtype)
+    def __call__(self, sample: torch.Tensor, film: torch.Tensor) -> torch.Tensor:
+        key = (tuple(sample.shape), tuple(film.shape), sample.device, sample.dtype)
         if key not in self._graphs:
-            self._graphs[key] = self._compile_or_none(sample, timesteps, global_cond)
+            self._graphs[key] = self._compile_or_none(sample, film)
         graph = self._graphs[key]
         if graph is None:
-            return self.unet.denoise(sample, timesteps, global_cond)
-        return graph(sample, timesteps, global_cond)
+            return self.unet.denoise_with_film(sample, film)
+        return graph(sample, film)
 
-    def warm_up(self, batch_size: int, horizon: int, action_dim: int, global_cond_dim: int) -> None:
-        """Make the graph for this batch size ahead of the first prediction."""
+    def warm_up(self, batch_size: int, horizon: int) -> None:
+        """Make the graph for this batch size and action horizon ahead of the first prediction."""
         p = next(self.unet.parameters())
-        sample = torch.zeros(batch_size, horizon, action_dim, device=p.device, dtype=p.dtype)
-        cond = torch.zeros(batch_size, global_cond_dim, device=p.device, dtype=p.dtype)
-        self(sample, torch.zeros(batch_size, dtype=torch.int64, device=p.device), cond)
+        sample = torch.zeros(batch_size, horizon, self.unet.cfg.input_dim, device=p.device, dtype=p.dtype)
+        self(sample, torch.zeros(batch_size, self.unet.film_dim, device=p.device, dtype=p.dtype))
 
     @property
     def compiled_shapes(self) -> list[ShapeKey]:
         """The shapes that run compiled (a graph that could not be made runs eager and is not listed)."""
         return [k for k, v in self._graphs.items() if v is not None]
 
-    def _compile_or_none(self, sample: torch.Tensor, timesteps: torch.Tensor, global_cond: torch.Tensor) -> Denoise | None:
+    def _compile_or_none(self, sample: torch.Tensor, film: torch.Tensor) -> Denoise | None:
         was_training = self.unet.training
         self.unet.eval()
         try:
@@ -104,7 +104,7 @@ class CompiledDenoiser:
                 warnings.simplefilter("ignore", DeprecationWarning)
                 warnings.simplefilter("ignore", FutureWarning)
                 warnings.simplefilter("ignore", torch.jit.TracerWarning)
-                return self._compile(_Denoise(self.unet).eval(), sample, timesteps, global_cond)
+                return self._compile(_Denoise(self.unet).eval(), sample, film)
         except Exception as exc:  # an op the exporter lacks, no TorchScript, a dtype the runtime refuses
             logger.warning("%s could not compile the U-Net for %s inputs (%s: %s); it runs eager (same samples, slower)",
                            self.runtime, tuple(sample.shape), type(exc).__name__, exc)  # fmt: skip
@@ -112,9 +112,7 @@ class CompiledDenoiser:
         finally:
             self.unet.train(was_training)
 
-    def _compile(
-        self, module: nn.Module, sample: torch.Tensor, timesteps: torch.Tensor, global_cond: torch.Tensor
-    ) -> Denoise:
+    def _compile(self, module: nn.Module, sample: torch.Tensor, film: torch.Tensor) -> Denoise:
         raise NotImplementedError
 
 
@@ -123,8 +121,8 @@ class TorchScriptDenoiser(CompiledDenoiser):
 
     runtime = "torchscript"
 
-    def _compile(self, module, sample, timesteps, global_cond):
-        traced = torch.jit.trace(module, (sample, timesteps, global_cond), check_trace=False)
+    def _compile(self, module, sample, film):
+        traced = torch.jit.trace(module, (sample, film), check_trace=False)
         return torch.jit.optimize_for_inference(torch.jit.freeze(traced))
 
 
@@ -134,14 +132,14 @@ class OnnxRuntimeDenoiser(CompiledDenoiser):
 
     runtime = "onnxruntime"
 
-    def _compile(self, module, sample, timesteps, global_cond):
+    def _compile(self, module, sample, film):
         import onnxruntime
 
         if sample.device.type != "cpu" or sample.dtype != torch.float32:
             raise ValueError(f"ONNX Runtime runs float32 on the CPU here, not {sample.dtype} on {sample.device}")
         buffer = io.BytesIO()
-        torch.onnx.export(module, (sample, timesteps, global_cond), buffer, dynamo=False, opset_version=ONNX_OPSET,
-                          input_names=["sample", "timesteps", "global_cond"], output_names=["denoised"])  # fmt: skip
+        torch.onnx.export(module, (sample, film), buffer, dynamo=False, opset_version=ONNX_OPSET,
+                          input_names=["sample", "film"], output_names=["denoised"])  # fmt: skip
         options = onnxruntime.SessionOptions()
         options.intra_op_num_threads = torch.get_num_threads()
         options.inter_op_num_threads = 1
@@ -149,8 +147,8 @@ class OnnxRuntimeDenoiser(CompiledDenoiser):
         options.log_severity_level = 3  # errors only
         session = onnxruntime.InferenceSession(buffer.getvalue(), options, providers=["CPUExecutionProvider"])
 
-        def run(s: torch.Tensor, t: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
-            feeds = {"sample": _array(s), "timesteps": _array(t), "global_cond": _array(c)}
+        def run(s: torch.Tensor, f: torch.Tensor) -> torch.Tensor:
+            feeds = {"sample": _array(s), "film": _array(f)}
             return torch.from_numpy(session.run(None, feeds)[0])
 
         return run

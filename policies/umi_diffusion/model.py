@@ -105,8 +105,7 @@ class UmiDiffusionModel(nn.Module):
         model or loading weights drops them (call this again after)."""
         self._compiled = compiled_denoiser(self.model, runtime)
         if self._compiled is not None:
-            self._compiled.warm_up(batch_size, self.spec.action_horizon, self.spec.action_dim,
-                                   self.model.cfg.global_cond_dim)  # fmt: skip
+            self._compiled.warm_up(batch_size, self.spec.action_horizon)
 
     @property
     def denoiser_runtime(self) -> str:
@@ -164,10 +163,13 @@ class UmiDiffusionModel(nn.Module):
         # samples on every device
         shape = (b, self.spec.action_horizon, self.spec.action_dim)
         x = torch.randn(shape, generator=generator, dtype=cond.dtype).to(cond.device)
-        denoise = self._compiled if self._compiled is not None and not self.training else self.model.denoise
-        for t in self.sampler.timesteps.tolist():
-            eps = denoise(x, torch.full((b,), t, dtype=torch.int64, device=cond.device), cond)
-            x = self.sampler.step(eps, t, x)
+        # the FiLM terms of every DDIM step at once: they depend on the step and the condition only
+        steps = self.sampler.timesteps.tolist()
+        t_all = torch.tensor(steps, dtype=torch.int64, device=cond.device).repeat_interleave(b)
+        film = self.model.film(t_all, cond.repeat(len(steps), 1)).reshape(len(steps), b, -1)
+        denoise = self._compiled if self._compiled is not None and not self.training else self.model.denoise_with_film
+        for i, t in enumerate(steps):
+            x = self.sampler.step(denoise(x, film[i]), t, x)
         return self.normalizer.field("action").unnormalize(x)
 
     def compute_loss(

@@ -108,9 +108,18 @@ class ConditionalResidualBlock1D(nn.Module):
         self.cond_encoder = _CondProjection(cond_dim, 2 * c_out if film_scale else c_out)
         self.residual_conv = nn.Conv1d(c_in, c_out, 1) if c_in != c_out else nn.Identity()
 
+    @property
+    def film_width(self) -> int:
+        """Width of this block's FiLM terms (``2C`` with a scale, ``C`` without)."""
+        return self.cond_encoder[1].out_features
+
     def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        return self.apply_film(x, self.cond_encoder(cond))
+
+    def apply_film(self, x: torch.Tensor, embed: torch.Tensor) -> torch.Tensor:
+        """The block on ``x`` ``(B, C_in, T)`` with its FiLM terms ``embed = cond_encoder(cond)``
+        ``(B, film_width)`` computed beforehand."""
         h = self.blocks[0](x)
-        embed = self.cond_encoder(cond)
         if self.film_scale:
             scale, bias = embed.reshape(embed.shape[0], 2, self.out_channels, 1).unbind(1)
             h = scale * h + bias
@@ -181,16 +190,41 @@ class ConditionalUnet1D(nn.Module):
     def denoise(self, sample: torch.Tensor, timesteps: torch.Tensor, global_cond: torch.Tensor) -> torch.Tensor:
         """:meth:`forward` with one timestep per sample, ``timesteps`` ``(B,)``: no Python branch on
         tensor values, so a traced graph of it holds for every timestep (see compiled.py)."""
-        x = sample.transpose(1, 2)
+        return self.denoise_with_film(sample, self.film(timesteps, global_cond))
+
+    def residual_blocks(self) -> list[ConditionalResidualBlock1D]:
+        """Every residual block, in the order :meth:`denoise_with_film` runs them."""
+        levels = [*self.down_modules, self.mid_modules, *self.up_modules]
+        return [m for level in levels for m in level if isinstance(m, ConditionalResidualBlock1D)]
+
+    @property
+    def film_dim(self) -> int:
+        """Width ``F`` of :meth:`film`'s terms."""
+        return sum(block.film_width for block in self.residual_blocks())
+
+    def film(self, timesteps: torch.Tensor, global_cond: torch.Tensor) -> torch.Tensor:
+        """Every residual block's FiLM terms for ``timesteps`` ``(B,)`` and ``global_cond``
+        ``(B, G)``, side by side: ``(B, sum of film_width)``. They depend on the timestep and the
+        condition, not on the sample: a sampler computes all its steps' in one batch, and each
+        step then runs only :meth:`denoise_with_film` (a quarter fewer operations)."""
         cond = torch.cat([self.diffusion_step_encoder(timesteps), global_cond], dim=-1)
+        return torch.cat([block.cond_encoder(cond) for block in self.residual_blocks()], dim=-1)
+
+    def denoise_with_film(self, sample: torch.Tensor, film: torch.Tensor) -> torch.Tensor:
+        """The noise prediction ``(B, T, A)`` for ``sample`` ``(B, T, A)`` given :meth:`film`'s
+        terms ``(B, F)``."""
+        embeds = iter(torch.split(film, [block.film_width for block in self.residual_blocks()], dim=-1))
+        x = sample.transpose(1, 2)
         skips = []
         for res1, res2, down in self.down_modules:
-            x = res2(res1(x, cond), cond)
+            x = res1.apply_film(x, next(embeds))
+            x = res2.apply_film(x, next(embeds))
             skips.append(x)
             x = down(x)
         for mid in self.mid_modules:
-            x = mid(x, cond)
+            x = mid.apply_film(x, next(embeds))
         for res1, res2, up in self.up_modules:
             x = torch.cat([x, skips.pop()], dim=1)
-            x = up(res2(res1(x, cond), cond))
+            x = res1.apply_film(x, next(embeds))
+            x = up(res2.apply_film(x, next(embeds)))
         return self.final_conv(x).transpose(1, 2)

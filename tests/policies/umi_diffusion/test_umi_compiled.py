@@ -68,8 +68,8 @@ def test_compiled_predictions_equal_eager_ones(size, image_size, runtime):
 
 @pytest.mark.parametrize("runtime", COMPILED)
 def test_the_graph_follows_the_timestep_and_the_condition(runtime):
-    """A graph records the data flow, not the example's values: every DDIM timestep and another
-    condition give what the eager U-Net gives."""
+    """A graph records the data flow, not the example's values: the FiLM terms of every DDIM
+    timestep and of another condition give what the eager U-Net gives."""
     model = _model("small", 96)
     unet = model.model
     compiled = RUNTIMES[runtime](unet)
@@ -80,14 +80,36 @@ def test_the_graph_follows_the_timestep_and_the_condition(runtime):
     with torch.no_grad():
         for t in model.sampler.timesteps.tolist():
             ts = torch.full((1,), t, dtype=torch.int64)
-            out = compiled(x, ts, cond)
+            out = compiled(x, unet.film(ts, cond))
             torch.testing.assert_close(out, unet.denoise(x, ts, cond), atol=1e-5, rtol=1e-5)
             outs.append(out)
         other = torch.randn(1, unet.cfg.global_cond_dim, generator=g)
         ts = torch.zeros(1, dtype=torch.int64)
-        torch.testing.assert_close(compiled(x, ts, other), unet.denoise(x, ts, other), atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(compiled(x, unet.film(ts, other)), unet.denoise(x, ts, other), atol=1e-5, rtol=1e-5)
     assert len(compiled.compiled_shapes) == 1
     assert not torch.allclose(outs[0], outs[-1], atol=1e-3)
+
+
+def test_film_terms_of_a_batch_of_steps_are_each_steps_own():
+    """What predict_action relies on: the FiLM terms computed for all the steps in one batch are
+    the ones each step would compute alone, block by block in denoise_with_film's order."""
+    model = _model("small", 96)
+    unet = model.model
+    g = torch.Generator().manual_seed(3)
+    cond = torch.randn(2, unet.cfg.global_cond_dim, generator=g)
+    steps = model.sampler.timesteps.tolist()
+    t_all = torch.tensor(steps, dtype=torch.int64).repeat_interleave(2)
+    with torch.no_grad():
+        film = unet.film(t_all, cond.repeat(len(steps), 1)).reshape(len(steps), 2, -1)
+        assert film.shape[-1] == unet.film_dim == sum(b.film_width for b in unet.residual_blocks())
+        for i, t in enumerate(steps):
+            torch.testing.assert_close(film[i], unet.film(torch.full((2,), t), cond), atol=1e-6, rtol=1e-6)
+        # the first block's terms are its own cond_encoder of [step embedding, condition]
+        t0 = torch.full((2,), steps[0])
+        first = unet.residual_blocks()[0]
+        own = first.cond_encoder(torch.cat([unet.diffusion_step_encoder(t0), cond], dim=-1))
+        torch.testing.assert_close(film[0][:, : first.film_width], own)
+    assert len(unet.residual_blocks()) == 2 * len(unet.down_modules) + 2 + 2 * len(unet.up_modules)
 
 
 def test_auto_is_onnxruntime_for_float32_on_a_cpu_and_torchscript_otherwise():
@@ -158,9 +180,9 @@ def test_a_graph_that_cannot_be_made_runs_eager_with_one_warning(monkeypatch, ca
 def test_onnxruntime_declines_float64_with_a_warning_that_says_why(caplog):
     model = _model("tiny", 224).to(torch.float64)
     x = torch.zeros(1, model.spec.action_horizon, model.spec.action_dim, dtype=torch.float64)
-    cond = torch.zeros(1, model.model.cfg.global_cond_dim, dtype=torch.float64)
+    film = torch.zeros(1, model.model.film_dim, dtype=torch.float64)
     with caplog.at_level(logging.WARNING, logger="policies.umi_diffusion.compiled"):
-        graph = OnnxRuntimeDenoiser(model.model)._compile_or_none(x, torch.zeros(1, dtype=torch.int64), cond)
+        graph = OnnxRuntimeDenoiser(model.model)._compile_or_none(x, film)
     assert graph is None
     assert "runs float32 on the CPU here, not torch.float64" in caplog.records[-1].getMessage()
 
