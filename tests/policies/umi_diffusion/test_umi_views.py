@@ -292,6 +292,16 @@ def test_encoder_only_mode_writes_the_pre_trained_encoder_that_encoder_from_copi
     got = trained.obs_encoder.key_model_map[key].state_dict()
     init = fresh.obs_encoder.key_model_map[key].state_dict()
     assert any(not torch.allclose(got[k], init[k]) for k in got)  # the encoder: pre-trained
+    # the same pre-training followed by U-Net steps gives the same encoder weights (the U-Net
+    # trains after it, on the frozen encoder): steps = 0 only skips the U-Net
+    with_unet = tmp_path / "with_unet.ckpt"
+    train_policy(demos, with_unet, steps=1, batch_size=4, size="small", encoder_pretrain_steps=5,
+                 encoder_pretrain_batch_size=4, encoder_pretrain_objects="cup_pose",
+                 encoder_pretrain_views=[views_path], log=None)  # fmt: skip
+    same = load_model(with_unet)[0].obs_encoder.key_model_map[key].state_dict()
+    for k in got:
+        if k not in ("feature_mean", "feature_std"):
+            torch.testing.assert_close(same[k], got[k], rtol=0, atol=0)
     # it seeds a U-Net training: the copied encoder's weights are the ones written (its output
     # statistics, feature_mean / feature_std, are then set from the demonstrations' features)
     out = tmp_path / "policy.ckpt"
