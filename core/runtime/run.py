@@ -87,3 +87,9 @@ def run_episodes(
         if on_episode is not None:
             on_episode(k, result)
     return RunSummary(results)
+
+
+def episode_line(label: str, k: int, n: int, result: EpisodeResult) -> str:
+    """One progress line for episode ``k`` (0-based) of ``n``: seed, outcome, mean TCP error [cm]."""
+    mark = "success" if result.success else f"failure ({result.termination})"
+    return f"  {label} {k + 1}/{n} seed {result.seed}: {mark}, {100 * result.position_error:.2f} cm"

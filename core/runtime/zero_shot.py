@@ -21,7 +21,7 @@ from core.config import PluginChoice, load_config, resolve
 from core.console import make_console
 from core.errors import CompatibilityError
 from core.registry import default_registry
-from core.runtime.run import run_episodes
+from core.runtime.run import episode_line, run_episodes
 
 DEFAULT_EMBODIMENTS = ("umi_gripper", "ur5e", "go2_arx5")
 
@@ -45,8 +45,7 @@ def zero_shot(config_path: Path, embodiments: tuple[str, ...], episodes: int | N
         console.print(f"{name} ({resolved.controller.entry.name}): {n} episodes -> {out}")
 
         def progress(k, result, name=name, n=n):
-            mark = "success" if result.success else f"failure ({result.termination})"
-            console.print(f"  {name} {k + 1}/{n} seed {result.seed}: {mark}, {100 * result.position_error:.2f} cm")
+            console.print(episode_line(name, k, n, result))
 
         summary = run_episodes(resolved, n, progress, out)
         rows.append({

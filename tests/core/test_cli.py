@@ -39,6 +39,7 @@ def test_run_prints_a_summary_and_writes_logs(tmp_path, capsys):
     assert main(["run", "configs/reach_umi_gripper.toml", "--episodes", "1", "--output", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "reach on umi_gripper" in out and "100.0" in out
+    assert "  umi_gripper 1/1 seed 0: success, " in out  # a line per episode when the output is not a terminal
     assert (tmp_path / "episode_000.mcap").stat().st_size > 10_000
 
 
