@@ -102,7 +102,7 @@ def cmd_plugins_check(args: argparse.Namespace) -> int:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from core.config import load_config, resolve
-    from core.runtime.run import episode_line, run_episodes
+    from core.runtime.run import episode_line, outcome, run_episodes
 
     config = load_config(args.config)
     resolved = resolve(config, _registry(), source=str(args.config))
@@ -119,8 +119,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         bar = progress.add_task("", total=n)
 
         def on_episode(k, result):
-            mark = "success" if result.success else f"failed ({result.termination})"
-            progress.update(bar, advance=1, description=f"last: seed {result.seed} {mark}")
+            progress.update(bar, advance=1, description=f"last: seed {result.seed} {outcome(result)}")
             if not console.is_terminal:  # the bar draws only on a terminal: a line per episode in a log
                 console.print(episode_line(resolved.embodiment.entry.name, k, n, result))
 

@@ -89,7 +89,11 @@ def run_episodes(
     return RunSummary(results)
 
 
+def outcome(result: EpisodeResult) -> str:
+    """``success``, or ``failure (<termination>)``."""
+    return "success" if result.success else f"failure ({result.termination})"
+
+
 def episode_line(label: str, k: int, n: int, result: EpisodeResult) -> str:
     """One progress line for episode ``k`` (0-based) of ``n``: seed, outcome, mean TCP error [cm]."""
-    mark = "success" if result.success else f"failure ({result.termination})"
-    return f"  {label} {k + 1}/{n} seed {result.seed}: {mark}, {100 * result.position_error:.2f} cm"
+    return f"  {label} {k + 1}/{n} seed {result.seed}: {outcome(result)}, {100 * result.position_error:.2f} cm"

@@ -3,8 +3,9 @@
 At batch 1 on a CPU, a DDIM step of the CPU-size U-Net costs mostly PyTorch's per-operation
 overhead (a few hundred small operations per step on tensors of a few thousand numbers), not
 arithmetic. A :class:`CompiledDenoiser` records the operations of
-:meth:`~.unet.ConditionalUnet1D.denoise_with_film` once per input shape (the FiLM terms of
-all the DDIM steps are computed beforehand in one batch, :meth:`~.unet.ConditionalUnet1D.film`) and runs that graph instead:
+:meth:`~.unet.ConditionalUnet1D.denoise_with_film` once per input shape and runs that graph
+instead (the FiLM terms of all the DDIM steps are computed beforehand, in one batch, by
+:meth:`~.unet.ConditionalUnet1D.film`):
 
 * :class:`OnnxRuntimeDenoiser` (``"onnxruntime"``, the default on a CPU): the U-Net exported to
   ONNX in memory (``torch.onnx.export`` of a trace; nothing is written to disk) and run by ONNX
@@ -20,7 +21,7 @@ times all three). The rules they share:
 * **Frozen weights.** A compiled graph holds the weights of the moment it was made;
   :class:`~.model.UmiDiffusionModel` drops it when it is put in training mode, moved (``to``,
   ``cuda``, ``half``) or given new weights (``load_state_dict``).
-* **Shapes.** One graph per ``(sample shape, condition shape, device, dtype)``, made on first use
+* **Shapes.** One graph per ``(sample shape, FiLM terms' shape, device, dtype)``, made on first use
   (:meth:`CompiledDenoiser.warm_up` makes the batch-1 one ahead, so the first prediction on a
   robot is not the slow one).
 * **Failure.** A graph that cannot be made (an operation the exporter lacks, a torch without

@@ -113,12 +113,9 @@ class ConditionalResidualBlock1D(nn.Module):
         """Width of this block's FiLM terms (``2C`` with a scale, ``C`` without)."""
         return self.cond_encoder[1].out_features
 
-    def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
-        return self.apply_film(x, self.cond_encoder(cond))
-
-    def apply_film(self, x: torch.Tensor, embed: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, embed: torch.Tensor) -> torch.Tensor:
         """The block on ``x`` ``(B, C_in, T)`` with its FiLM terms ``embed = cond_encoder(cond)``
-        ``(B, film_width)`` computed beforehand."""
+        ``(B, film_width)``, computed beforehand (:meth:`ConditionalUnet1D.film`)."""
         h = self.blocks[0](x)
         if self.film_scale:
             scale, bias = embed.reshape(embed.shape[0], 2, self.out_channels, 1).unbind(1)
@@ -206,7 +203,7 @@ class ConditionalUnet1D(nn.Module):
         """Every residual block's FiLM terms for ``timesteps`` ``(B,)`` and ``global_cond``
         ``(B, G)``, side by side: ``(B, sum of film_width)``. They depend on the timestep and the
         condition, not on the sample: a sampler computes all its steps' in one batch, and each
-        step then runs only :meth:`denoise_with_film` (a quarter fewer operations)."""
+        step then runs only :meth:`denoise_with_film` (about 10 % fewer operations a step)."""
         cond = torch.cat([self.diffusion_step_encoder(timesteps), global_cond], dim=-1)
         return torch.cat([block.cond_encoder(cond) for block in self.residual_blocks()], dim=-1)
 
@@ -217,14 +214,14 @@ class ConditionalUnet1D(nn.Module):
         x = sample.transpose(1, 2)
         skips = []
         for res1, res2, down in self.down_modules:
-            x = res1.apply_film(x, next(embeds))
-            x = res2.apply_film(x, next(embeds))
+            x = res1(x, next(embeds))
+            x = res2(x, next(embeds))
             skips.append(x)
             x = down(x)
         for mid in self.mid_modules:
-            x = mid.apply_film(x, next(embeds))
+            x = mid(x, next(embeds))
         for res1, res2, up in self.up_modules:
             x = torch.cat([x, skips.pop()], dim=1)
-            x = res1.apply_film(x, next(embeds))
-            x = up(res2.apply_film(x, next(embeds)))
+            x = res1(x, next(embeds))
+            x = up(res2(x, next(embeds)))
         return self.final_conv(x).transpose(1, 2)
