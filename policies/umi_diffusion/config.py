@@ -26,6 +26,12 @@ class UmiDiffusionOptions(BaseModel):
         "UMI's encoder does even in eval mode (quirk); 'deterministic' = centre crop + resize",
     )
     seed: int | None = Field(None, description="seed of the diffusion noise and the augmentation; None: the episode seed")
+    initial_noise: Literal["fresh", "episode", "zero"] = Field(
+        "fresh",
+        description="DDIM's starting sample: 'fresh' = new Gaussian noise at every prediction (UMI); 'episode' = one "
+        "Gaussian draw per episode, reused by every prediction, so the sampler is a fixed function of the "
+        "observations within an episode; 'zero' = the all-zero sample (the centre of the noise distribution)",
+    )
     latency_s: float = Field(
         0.0, ge=0, description="policy-to-robot action latency [s]: every step is scheduled this much earlier"
     )

@@ -155,14 +155,27 @@ class UmiDiffusionModel(nn.Module):
         return self.obs_encoder(nobs, low_dim_noise, generator)
 
     @torch.no_grad()
-    def predict_action(self, obs: dict[str, torch.Tensor], generator: torch.Generator | None = None) -> torch.Tensor:
-        """Unnormalised actions ``(B, action_horizon, action_dim)`` for observations ``{key: (B, T, ...)}``."""
+    def predict_action(
+        self, obs: dict[str, torch.Tensor], generator: torch.Generator | None = None,
+        initial_sample: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """Unnormalised actions ``(B, action_horizon, action_dim)`` for observations ``{key: (B, T, ...)}``.
+
+        DDIM starts from ``initial_sample`` (normalised action units, ``(B, action_horizon,
+        action_dim)`` or one ``(action_horizon, action_dim)`` sample for the whole batch) when
+        given, else from Gaussian noise drawn with ``generator``."""
         b = self.check_observations(obs)
         cond = self.encode(obs)
-        # the noise is drawn on the CPU (the generator's device), so a seed gives the same
-        # samples on every device
         shape = (b, self.spec.action_horizon, self.spec.action_dim)
-        x = torch.randn(shape, generator=generator, dtype=cond.dtype).to(cond.device)
+        if initial_sample is None:
+            # the noise is drawn on the CPU (the generator's device), so a seed gives the same
+            # samples on every device
+            x = torch.randn(shape, generator=generator, dtype=cond.dtype).to(cond.device)
+        else:
+            if tuple(initial_sample.shape) not in (shape, shape[1:]):
+                raise ConfigError(f"initial_sample has shape {tuple(initial_sample.shape)}; expected {shape} or "
+                                  f"{shape[1:]} (batch, action_horizon, action_dim)")  # fmt: skip
+            x = initial_sample.to(device=cond.device, dtype=cond.dtype).expand(shape).clone()
         # the FiLM terms of every DDIM step at once: they depend on the step and the condition only
         steps = self.sampler.timesteps.tolist()
         t_all = torch.tensor(steps, dtype=torch.int64, device=cond.device).repeat_interleave(b)

@@ -92,6 +92,12 @@ class UmiDiffusionPolicy(TrajectoryPolicy):
         seed = self.options.seed if self.options.seed is not None else int(seed)
         self._generator.manual_seed(seed)
         self.transform_generator.manual_seed(seed + 1)
+        shape = (self.spec.action_horizon, self.spec.action_dim)
+        self._initial_sample = {
+            "fresh": None,
+            "episode": torch.randn(shape, generator=self._generator),
+            "zero": torch.zeros(shape),
+        }[self.options.initial_noise]
         self.history.reset()
         self._T_task_start = None
         self._plan: Trajectory | None = None
@@ -121,7 +127,7 @@ class UmiDiffusionPolicy(TrajectoryPolicy):
             self.spec, self.history, obs.t, self._T_task_start, self.options.camera, self._dt_overrides
         )
         batch = {k: torch.from_numpy(v)[None].to(self.device) for k, v in inputs.items()}
-        actions = self.model.predict_action(batch, self._generator)[0].cpu().double().numpy()
+        actions = self.model.predict_action(batch, self._generator, self._initial_sample)[0].cpu().double().numpy()
         self._plan = decode_actions(actions, self.anchor_pose(obs), obs.t, self.action_dt, self.options.latency_s,
                                     self.options.gripper_width_offset_m, self.open_width)  # fmt: skip
         return self._plan

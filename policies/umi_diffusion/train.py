@@ -164,12 +164,26 @@ def copy_encoder(model: UmiDiffusionModel, checkpoint: str | os.PathLike, device
     the checkpoint's policy runs are used (``ema_model`` when it has one: a frozen encoder is the
     same in both, and a slim checkpoint has only that one)."""
     donor, _ = load_model(checkpoint, device, "auto")
+    _load_into(model.obs_encoder, donor.obs_encoder, f"the encoder of {checkpoint}", "the same --size and image size")
+
+
+def copy_policy(model: UmiDiffusionModel, checkpoint: str | os.PathLike, device: torch.device) -> None:
+    """Load the whole policy ``checkpoint`` runs into ``model``: encoder and its feature
+    statistics, U-Net and normaliser (fine-tuning starts from where that training ended)."""
+    donor, donor_spec = load_model(checkpoint, device, "auto")
+    ours, theirs = model.spec.scheduler.prediction_type, donor_spec.scheduler.prediction_type
+    if ours != theirs:
+        raise ConfigError(f"{checkpoint} predicts the {theirs}, this training the {ours}: give --prediction-type {theirs}")
+    _load_into(model, donor, str(checkpoint), "the same --size, image size and observation horizons")
+
+
+def _load_into(target: torch.nn.Module, donor: torch.nn.Module, what: str, fix: str) -> None:
     try:
-        model.obs_encoder.load_state_dict(donor.obs_encoder.state_dict(), strict=True)
+        target.load_state_dict(donor.state_dict(), strict=True)
     except RuntimeError as exc:
         raise ConfigError(
-            f"the encoder of {checkpoint} does not fit this policy ({exc.__class__.__name__}: {str(exc).splitlines()[0]}); "
-            "use a checkpoint trained with the same --size and image size"
+            f"{what} does not fit this policy ({exc.__class__.__name__}: {str(exc).splitlines()[0]}); "
+            f"use a checkpoint trained with {fix}"
         ) from exc
 
 
@@ -199,6 +213,7 @@ def train_policy(
     low_dim_noise: float = 0.0,
     use_commands: bool = True,
     encoder_from: str | os.PathLike | None = None,
+    init_from: str | os.PathLike | None = None,
     log_every: int = 50,
     log: Callable[[str], None] | None = print,
 ) -> TrainResult:
@@ -220,6 +235,10 @@ def train_policy(
     ``use_commands`` is set (:mod:`.expert_commands`), else the measured poses, as UMI.
     ``encoder_from`` (a checkpoint of the same size) supplies a pre-trained image encoder: it is
     copied, frozen and the U-Net trains on its cached features, with no pre-training stage.
+    ``init_from`` (a checkpoint of the same size, image size, horizons and prediction type; a
+    ``slim`` one will do) fine-tunes that policy: its whole network, normaliser and encoder's
+    feature statistics included, is the starting point; the encoder stays frozen and the U-Net
+    trains on its cached features (e.g. one more DAgger round without the earlier rounds' data).
     ``steps = 0`` with ``encoder_pretrain_steps`` is the encoder-only mode: the checkpoint holds
     the pre-trained encoder and an untrained U-Net, to be probed or to seed ``encoder_from``."""
     if steps < 0:
@@ -235,6 +254,11 @@ def train_policy(
         raise ConfigError(f"size must be one of {', '.join(SIZES)}, got {size!r}")
     if encoder_from is not None and encoder_pretrain_steps:
         raise ConfigError("encoder_from copies a pre-trained encoder: set encoder_pretrain_steps to 0 with it")
+    if init_from is not None and (encoder_from is not None or encoder_pretrain_steps):
+        raise ConfigError("init_from starts from a whole policy, its encoder included: leave encoder_from and "
+                          "encoder_pretrain_steps out")  # fmt: skip
+    if init_from is not None and not steps:
+        raise ConfigError("init_from fine-tunes the U-Net: give steps > 0")
     objects = parse_objects(encoder_pretrain_objects)
     if objects and not encoder_pretrain_steps:
         raise ConfigError("encoder_pretrain_objects are targets of the pre-training stage: set encoder_pretrain_steps too")
@@ -272,8 +296,12 @@ def train_policy(
     fit_normalizer(model, [make_sample(ds, spec, int(i), bounds) for i in fit_idx], rotation_normalizer)
     model.to(dev).train()
     cached = None
-    if encoder_pretrain_steps or encoder_from is not None:
-        if encoder_from is not None:
+    if encoder_pretrain_steps or encoder_from is not None or init_from is not None:
+        if init_from is not None:
+            copy_policy(model, init_from, dev)
+            if log is not None:
+                log(f"fine-tuning {init_from}: its normaliser and frozen encoder are kept")
+        elif encoder_from is not None:
             copy_encoder(model, encoder_from, dev)
         elif views_paths:
             views = open_datasets(views_paths)
@@ -293,7 +321,9 @@ def train_policy(
                              objects=objects)  # fmt: skip
         model.obs_encoder.requires_grad_(False)
         if steps:  # (encoder-only mode: no U-Net training, nothing to cache)
-            features = standardise_features(model, cached_features(model, ds, dev, log=log))
+            features = cached_features(model, ds, dev, log=log)
+            if init_from is None:  # (a fine-tuned U-Net keeps the statistics it was trained with)
+                features = standardise_features(model, features)
             cached = CachedSamples(model, ds, features, log=log)
     ema = copy.deepcopy(model).eval()
     params = [p for p in model.parameters() if p.requires_grad]

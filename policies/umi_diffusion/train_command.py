@@ -54,6 +54,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--encoder-from", type=Path,
                         help="copy the pre-trained image encoder of this checkpoint (same --size), freeze it and train "
                              "only the U-Net on its cached features (e.g. a DAgger round)")
+    parser.add_argument("--init-from", type=Path,
+                        help="fine-tune this checkpoint's policy (same --size, horizons and prediction type; a --slim one "
+                             "will do): its normaliser and frozen encoder are kept, its U-Net trains on (e.g. a DAgger "
+                             "round's data with fresh demonstrations); a lower --lr suits it")
     parser.add_argument("--no-commands", dest="use_commands", action="store_false",
                         help="build the actions from the measured poses (UMI) even where the datasets have the expert's "
                              "commanded poses")
@@ -86,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
                           encoder_pretrain_views=args.encoder_pretrain_views,
                           image_obs_horizon=args.image_obs_horizon, low_dim_obs_horizon=args.low_dim_obs_horizon,
                           low_dim_noise=args.low_dim_noise, use_commands=args.use_commands,
-                          encoder_from=args.encoder_from)  # fmt: skip
+                          encoder_from=args.encoder_from, init_from=args.init_from)  # fmt: skip
     print(f"wrote {result.checkpoint} after {result.steps} steps in {result.seconds:.1f} s; "
           f"final loss {result.losses[-1]:.4f}")
     return 0

@@ -251,3 +251,36 @@ def test_planned_anchor_composes_onto_the_previous_plan_unless_it_has_drifted(ti
     observed.reset(0)
     observed.predict(first)
     np.testing.assert_array_equal(observed.anchor_pose(Observation(second.t, lagging, 0.05, second.images)), lagging)
+
+
+@pytest.mark.parametrize("mode", ["episode", "zero"])
+def test_a_reused_initial_sample_makes_a_prediction_independent_of_the_ones_before(tiny_ckpt, mode):
+    """With fresh noise a prediction depends on how many draws came before it; with the
+    episode's (or the zero) sample it is a function of the observations alone."""
+    obs = _observations(3)
+
+    def last_after(policy, predict_all: bool):
+        policy.reset(0)
+        for o in obs[:-1]:
+            policy.predict(o) if predict_all else policy.observe(o)
+        return policy.predict(obs[-1]).positions
+
+    fresh = _policy(tiny_ckpt)
+    assert not np.allclose(last_after(fresh, True), last_after(fresh, False))
+    reused = _policy(tiny_ckpt, initial_noise=mode)
+    np.testing.assert_array_equal(last_after(reused, True), last_after(reused, False))
+    # the episode's sample comes from the episode seed; the zero sample from none
+    seeds_differ = not np.allclose(_run(reused, obs, seed=0)[-1].positions, _run(reused, obs, seed=1)[-1].positions)
+    assert seeds_differ == (mode == "episode")
+
+
+def test_initial_sample_replaces_the_noise_and_a_wrong_shape_is_named(tiny_ckpt):
+    model, spec = load_model(tiny_ckpt)
+    obs = {k.name: torch.rand(1, k.horizon, *k.shape, generator=torch.Generator().manual_seed(2)) for k in spec.obs}
+    start = torch.randn(spec.action_horizon, spec.action_dim, generator=torch.Generator().manual_seed(3))
+    a = model.predict_action(obs, torch.Generator().manual_seed(0), start)
+    b = model.predict_action(obs, torch.Generator().manual_seed(1), start[None])
+    torch.testing.assert_close(a, b, rtol=0, atol=0)
+    assert not torch.allclose(a, model.predict_action(obs, torch.Generator().manual_seed(0)))
+    with pytest.raises(ConfigError, match=r"initial_sample has shape \(3, 4\).*action_horizon, action_dim"):
+        model.predict_action(obs, initial_sample=torch.zeros(3, 4))

@@ -285,3 +285,57 @@ def test_a_slim_checkpoint_runs_the_same_policy_at_a_quarter_of_the_size(dataset
     assert not torch.equal(actions[slim], actions[full]), "the float16 weights are in use"
     result = train_policy(path, tmp_path / "next.ckpt", steps=1, batch_size=8, size="small", encoder_from=slim, log=None)
     assert result.steps == 1
+
+
+def test_init_from_fine_tunes_the_whole_policy_keeping_its_normaliser_and_encoder(dataset, tmp_path):
+    """``init_from`` starts from a (slim) checkpoint's network: with a zero learning rate the
+    fine-tuned policy is that checkpoint's, although the new data would fit another normaliser;
+    with a real one only the U-Net moves."""
+    path, _ = dataset
+    base = tmp_path / "base.ckpt"
+    train_policy(path, base, steps=3, batch_size=8, size="small", encoder_pretrain_steps=2,
+                 encoder_pretrain_batch_size=4, log=None, slim=True)  # fmt: skip
+    episodes = _episodes(seed=5)
+    for e in episodes:
+        e["T_task_tcp"][:, 0, 3] += 0.1  # the new data span other positions
+    new = write_episodes(tmp_path / "new.zarr", episodes)
+    base_sd = {k: v.float() for k, v in read_checkpoint(base).state_dicts["ema_model"].items()}
+
+    frozen, tuned = tmp_path / "lr0.ckpt", tmp_path / "tuned.ckpt"
+    lines: list[str] = []
+    train_policy(new, frozen, steps=2, batch_size=8, size="small", init_from=base, lr=0.0, log=lines.append)
+    assert any("fine-tuning" in line for line in lines)
+    weights = read_checkpoint(frozen).state_dicts
+    for k, v in weights["model"].items():
+        torch.testing.assert_close(v, base_sd[k], rtol=0, atol=0, msg=k)
+    for k, v in weights["ema_model"].items():  # (the EMA's own arithmetic rounds)
+        torch.testing.assert_close(v, base_sd[k], rtol=0, atol=1e-7, msg=k)
+    refit = tmp_path / "refit.ckpt"
+    train_policy(new, refit, steps=2, batch_size=8, size="small", encoder_from=base, lr=0.0, log=None)
+    scale = "normalizer.params_dict.action.scale"
+    assert not torch.allclose(read_checkpoint(refit).state_dicts["ema_model"][scale], base_sd[scale])
+
+    result = train_policy(new, tuned, steps=3, batch_size=8, size="small", init_from=base, log=None)
+    assert all(np.isfinite(result.losses))
+    moved = read_checkpoint(tuned).state_dicts["model"]
+    for k, v in moved.items():
+        if k.startswith(("obs_encoder.", "normalizer.")):
+            torch.testing.assert_close(v, base_sd[k], rtol=0, atol=0, msg=k)
+    assert not torch.allclose(moved["model.final_conv.1.weight"], base_sd["model.final_conv.1.weight"])
+
+
+def test_init_from_names_what_does_not_fit(dataset, tmp_path):
+    path, _ = dataset
+    base = tmp_path / "base.ckpt"
+    train_policy(path, base, steps=1, batch_size=8, size="small", encoder_pretrain_steps=1,
+                 encoder_pretrain_batch_size=4, log=None)  # fmt: skip
+    out = tmp_path / "out.ckpt"
+    with pytest.raises(ConfigError, match="observation horizons"):
+        train_policy(path, out, steps=1, size="small", init_from=base, image_obs_horizon=1, log=None)
+    with pytest.raises(ConfigError, match="predicts the sample.*--prediction-type sample"):
+        train_policy(path, out, steps=1, size="small", init_from=base, prediction_type="epsilon", log=None)
+    with pytest.raises(ConfigError, match="leave encoder_from and encoder_pretrain_steps out"):
+        train_policy(path, out, steps=1, size="small", init_from=base, encoder_from=base, log=None)
+    with pytest.raises(ConfigError, match="steps > 0"):
+        train_policy(path, out, steps=0, size="small", init_from=base, log=None)
+    assert not out.exists()
