@@ -12,7 +12,10 @@ Four sizes, random weights, batch 1, one CPU thread (``torch.set_num_threads(1)`
 then the network of ``--checkpoint`` (default: the shipped one) with its own weights and
 observation horizons. Each is timed with every runtime of the U-Net (compiled.py): eager
 PyTorch (the baseline), TorchScript, and ONNX Runtime (CPU only; what the policy plugin runs by
-default there, ``denoiser_runtime = "auto"``); the graphs are made before the clock starts.
+default there, ``denoiser_runtime = "auto"``: the whole DDIM loop in one graph); for the shipped
+network also ONNX Runtime with one graph per U-Net step and the loop in Python
+(``onnxruntime-steps``, its way before the whole-loop graph). The graphs are made before the
+clock starts.
 Prints the median and 99th percentile of each, each runtime's speed-up over eager, the ratios
 ``umi / compact`` and ``umi / small`` measured in the same run, and whether the shipped
 checkpoint meets the 50 ms target with the default runtime. ``--device cuda`` times the same
@@ -26,11 +29,13 @@ from __future__ import annotations
 
 import argparse
 import time
+import types
 
 import numpy as np
 import torch
 
 from policies.umi_diffusion.augment import ImageTransform
+from policies.umi_diffusion.compiled import CompiledDenoiser
 from policies.umi_diffusion.fixtures import fixture_spec
 from policies.umi_diffusion.loader import load_model
 from policies.umi_diffusion.model import UmiDiffusionModel, parameter_count
@@ -42,6 +47,9 @@ WARMUP_RUNS = 2
 SHIPPED = "policies/umi_diffusion/assets/cup_compact.ckpt"
 #: the CPU-size policy's latency target [s] (encoder + 16 DDIM steps)
 TARGET_S = 0.050
+#: suffix of a runtime timed with one graph per U-Net step and the loop in Python (ONNX Runtime's
+#: way before its whole-loop graph; shipped checkpoint only)
+STEPWISE = "-steps"
 #: image size [px] each network is timed at
 IMAGE_SIZES = {"compact": 96, "small": 96, "tiny": 224, "umi": 224}
 
@@ -57,9 +65,11 @@ def time_predictions(size: str, runs: int, device: str, runtime: str) -> tuple[n
 def time_model(model: UmiDiffusionModel, runs: int, device: str, runtime: str) -> tuple[np.ndarray, int]:
     """Per-prediction wall times [s] of ``model`` on random observations with the U-Net run by
     ``runtime`` (its graph is made before the clock starts), and its parameter count."""
-    model.compile_denoiser(runtime)
-    if model.denoiser_runtime != runtime:
+    model.compile_denoiser(runtime.removesuffix(STEPWISE))
+    if model.denoiser_runtime != runtime.removesuffix(STEPWISE):
         raise RuntimeError(f"{runtime} could not compile the U-Net (see the warning above)")
+    if runtime.endswith(STEPWISE):  # one graph per U-Net step, the loop in Python (the base class's sample)
+        model._compiled.sample = types.MethodType(CompiledDenoiser.sample, model._compiled)
     spec = model.spec
     gen = torch.Generator().manual_seed(0)
     obs = {k.name: torch.rand(1, k.horizon, *k.shape, device=device) for k in spec.obs}
@@ -92,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     runtimes = ["eager", "torchscript"] + (["onnxruntime"] if args.device == "cpu" else [])
     default = runtimes[-1]  # what denoiser_runtime = "auto" picks on this device
     for name, runs in networks:
-        for runtime in runtimes:
+        for runtime in runtimes + (["onnxruntime" + STEPWISE] if name == "shipped" and args.device == "cpu" else []):
             if name == "shipped":
                 t, n_params = time_model(load_model(args.checkpoint, args.device)[0], runs, args.device, runtime)
             else:
@@ -104,6 +114,9 @@ def main(argv: list[str] | None = None) -> int:
         for runtime in runtimes[1:]:
             speedup = np.median(results[name, "eager"]) / np.median(results[name, runtime])
             print(f"{name:7s} {runtime} / eager: {speedup:.2f}x faster (median)")
+        if (name, "onnxruntime" + STEPWISE) in results:
+            gain = np.median(results[name, "onnxruntime" + STEPWISE]) / np.median(results[name, "onnxruntime"])
+            print(f"{name:7s} onnxruntime, the whole loop in one graph / one graph per step: {gain:.2f}x faster (median)")
     for runtime in runtimes:
         for base in ("compact", "small"):
             ratio = np.median(results["umi", runtime]) / np.median(results[base, runtime])

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -94,6 +95,19 @@ def make_betas(cfg: SchedulerConfig) -> torch.Tensor:
     return torch.tensor(betas, dtype=torch.float32, device="cpu")
 
 
+class StepCoefficients(NamedTuple):
+    """One DDIM step from ``x_t`` with the model's output ``y`` at ``t``, as affine maps:
+    ``x0 = x0_from_sample x_t + x0_from_output y``, ``eps = eps_from_sample x_t +
+    eps_from_output y``, then ``x_{t'} = next_from_x0 clip(x0) + next_from_eps eps``."""
+
+    x0_from_sample: float
+    x0_from_output: float
+    eps_from_sample: float
+    eps_from_output: float
+    next_from_x0: float
+    next_from_eps: float
+
+
 class DDIMSampler:
     """Deterministic DDIM (eta = 0) over a fixed number of inference steps.
 
@@ -113,21 +127,32 @@ class DDIMSampler:
         steps = (np.arange(self.num_inference_steps) * self.step_ratio).round()[::-1].astype(np.int64)
         self.timesteps = torch.from_numpy(steps.copy()) + cfg.steps_offset
 
-    def step(self, model_output: torch.Tensor, t: int, sample: torch.Tensor) -> torch.Tensor:
-        """``x_{t - step_ratio}`` from ``x_t`` and the model's output at ``t``."""
+    def step_coefficients(self, t: int) -> StepCoefficients:
+        """The step from ``t`` as the affine maps :class:`StepCoefficients` names (the one
+        definition of the update: :meth:`step` and the compiled sampling graph use it)."""
         t = int(t)
         prev = t - self.step_ratio
-        a_t = self.alphas_cumprod[t]
-        a_prev = self.alphas_cumprod[prev] if prev >= 0 else self.final_alpha_cumprod
-        if self.cfg.prediction_type == "epsilon":
-            x0 = (sample - (1.0 - a_t) ** 0.5 * model_output) / a_t**0.5
-            eps = model_output
-        else:  # "sample"
-            x0 = model_output
-            eps = (sample - a_t**0.5 * x0) / (1.0 - a_t) ** 0.5
-        if self.cfg.clip_sample:
-            x0 = x0.clamp(-self.cfg.clip_sample_range, self.cfg.clip_sample_range)
-        return a_prev**0.5 * x0 + (1.0 - a_prev) ** 0.5 * eps
+        a_t = float(self.alphas_cumprod[t])
+        a_prev = float(self.alphas_cumprod[prev] if prev >= 0 else self.final_alpha_cumprod)
+        if self.cfg.prediction_type == "epsilon":  # x0 = (x_t - sqrt(1 - a_t) eps) / sqrt(a_t)
+            maps = (1.0 / a_t**0.5, -((1.0 - a_t) ** 0.5) / a_t**0.5, 0.0, 1.0)
+        else:  # "sample": eps = (x_t - sqrt(a_t) x0) / sqrt(1 - a_t)
+            maps = (0.0, 1.0, 1.0 / (1.0 - a_t) ** 0.5, -(a_t**0.5) / (1.0 - a_t) ** 0.5)
+        return StepCoefficients(*maps, a_prev**0.5, (1.0 - a_prev) ** 0.5)
+
+    @property
+    def clip_range(self) -> float | None:
+        """``clip_sample_range`` when the predicted clean sample is clipped, else None."""
+        return float(self.cfg.clip_sample_range) if self.cfg.clip_sample else None
+
+    def step(self, model_output: torch.Tensor, t: int, sample: torch.Tensor) -> torch.Tensor:
+        """``x_{t - step_ratio}`` from ``x_t`` and the model's output at ``t``."""
+        c = self.step_coefficients(t)
+        x0 = c.x0_from_sample * sample + c.x0_from_output * model_output
+        eps = c.eps_from_sample * sample + c.eps_from_output * model_output
+        if self.clip_range is not None:
+            x0 = x0.clamp(-self.clip_range, self.clip_range)
+        return c.next_from_x0 * x0 + c.next_from_eps * eps
 
     def add_noise(self, x0: torch.Tensor, noise: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         """Forward process ``sqrt(a_t) x0 + sqrt(1 - a_t) noise`` for per-sample timesteps ``t`` ``(B,)``."""

@@ -28,6 +28,7 @@ from policies.umi_diffusion.config import Runtime
 from policies.umi_diffusion.ddim import DDIMSampler
 from policies.umi_diffusion.encoder import build_encoder
 from policies.umi_diffusion.normalizer import LinearNormalizer
+from policies.umi_diffusion.sampling import ddim_sample
 from policies.umi_diffusion.spec import PolicySpec
 from policies.umi_diffusion.unet import ConditionalUnet1D
 
@@ -105,7 +106,7 @@ class UmiDiffusionModel(nn.Module):
         model or loading weights drops them (call this again after)."""
         self._compiled = compiled_denoiser(self.model, runtime)
         if self._compiled is not None:
-            self._compiled.warm_up(batch_size, self.spec.action_horizon)
+            self._compiled.warm_up(batch_size, self.spec.action_horizon, self.sampler)
 
     @property
     def denoiser_runtime(self) -> str:
@@ -176,13 +177,10 @@ class UmiDiffusionModel(nn.Module):
                 raise ConfigError(f"initial_sample has shape {tuple(initial_sample.shape)}; expected {shape} or "
                                   f"{shape[1:]} (batch, action_horizon, action_dim)")  # fmt: skip
             x = initial_sample.to(device=cond.device, dtype=cond.dtype).expand(shape).clone()
-        # the FiLM terms of every DDIM step at once: they depend on the step and the condition only
-        steps = self.sampler.timesteps.tolist()
-        t_all = torch.tensor(steps, dtype=torch.int64, device=cond.device).repeat_interleave(b)
-        film = self.model.film(t_all, cond.repeat(len(steps), 1)).reshape(len(steps), b, -1)
-        denoise = self._compiled if self._compiled is not None and not self.training else self.model.denoise_with_film
-        for i, t in enumerate(steps):
-            x = self.sampler.step(denoise(x, film[i]), t, x)
+        if self._compiled is not None and not self.training:
+            x = self._compiled.sample(x, cond, self.sampler)
+        else:
+            x = ddim_sample(self.model, self.sampler, x, cond)
         return self.normalizer.field("action").unnormalize(x)
 
     def compute_loss(

@@ -17,9 +17,11 @@ from policies.umi_diffusion.compiled import (
     compiled_denoiser,
 )
 from policies.umi_diffusion.config import UmiDiffusionOptions
+from policies.umi_diffusion.ddim import DDIMSampler, SchedulerConfig
 from policies.umi_diffusion.fixtures import fixture_spec
 from policies.umi_diffusion.model import UmiDiffusionModel
 from policies.umi_diffusion.policy import UmiDiffusionPolicy
+from policies.umi_diffusion.sampling import ddim_sample
 
 COMPILED = sorted(RUNTIMES)  # onnxruntime, torchscript
 
@@ -182,9 +184,48 @@ def test_onnxruntime_declines_float64_with_a_warning_that_says_why(caplog):
     x = torch.zeros(1, model.spec.action_horizon, model.spec.action_dim, dtype=torch.float64)
     film = torch.zeros(1, model.model.film_dim, dtype=torch.float64)
     with caplog.at_level(logging.WARNING, logger="policies.umi_diffusion.compiled"):
-        graph = OnnxRuntimeDenoiser(model.model)._compile_or_none(x, film)
+        graph = OnnxRuntimeDenoiser(model.model)._step_graph(x, film)
     assert graph is None
     assert "runs float32 on the CPU here, not torch.float64" in caplog.records[-1].getMessage()
+
+
+@pytest.mark.parametrize(("prediction_type", "clip_sample"), [("sample", True), ("epsilon", True), ("epsilon", False)])
+def test_the_whole_loop_graph_is_the_eager_ddim_loop(prediction_type, clip_sample):
+    """ONNX Runtime's one graph per DDIM loop (sampling_graph) against the eager loop, for both
+    prediction types, with and without the clip, and for another number of steps."""
+    model = _model("small", 96)
+    unet = model.model
+    g = torch.Generator().manual_seed(4)
+    start = torch.randn(2, model.spec.action_horizon, model.spec.action_dim, generator=g)
+    cond = torch.randn(2, unet.cfg.global_cond_dim, generator=g)
+    compiled = OnnxRuntimeDenoiser(unet)
+    config = SchedulerConfig(prediction_type=prediction_type, clip_sample=clip_sample, clip_sample_range=0.5)
+    for steps in (16, 5):
+        sampler = DDIMSampler(config, steps)
+        with torch.no_grad():
+            eager = ddim_sample(unet, sampler, start, cond)
+            out = compiled.sample(start, cond, sampler)
+        torch.testing.assert_close(out, eager, atol=PREDICTION_ATOL, rtol=0)
+        # the last step returns the (clipped) clean sample: the clip is in the graph, or not
+        assert (eager.abs().max() <= 0.5 + 1e-6) == clip_sample and eager.abs().max() > 0.1
+    assert len(compiled.compiled_shapes) == 2  # one graph per sampler
+    assert all(k[0] == (2, model.spec.action_horizon, model.spec.action_dim) for k in compiled.compiled_shapes)
+
+
+def test_the_sampler_update_is_its_coefficients():
+    """What the loop graph takes from the sampler: step() is the affine maps step_coefficients names."""
+    g = torch.Generator().manual_seed(6)
+    x, y = torch.randn(3, 16, 10, generator=g), torch.randn(3, 16, 10, generator=g)
+    for prediction_type in ("sample", "epsilon"):
+        sampler = DDIMSampler(SchedulerConfig(prediction_type=prediction_type, clip_sample=False), 16)
+        for t in sampler.timesteps.tolist():
+            c = sampler.step_coefficients(t)
+            a_t = float(sampler.alphas_cumprod[t])
+            x0 = y if prediction_type == "sample" else (x - (1 - a_t) ** 0.5 * y) / a_t**0.5
+            eps = (x - a_t**0.5 * y) / (1 - a_t) ** 0.5 if prediction_type == "sample" else y
+            torch.testing.assert_close(c.x0_from_sample * x + c.x0_from_output * y, x0, atol=1e-4, rtol=1e-5)
+            torch.testing.assert_close(c.eps_from_sample * x + c.eps_from_output * y, eps, atol=1e-4, rtol=1e-5)
+            torch.testing.assert_close(sampler.step(y, t, x), c.next_from_x0 * x0 + c.next_from_eps * eps)
 
 
 def test_policy_option_chooses_the_runtime(tiny_ckpt):

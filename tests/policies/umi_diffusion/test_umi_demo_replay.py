@@ -66,7 +66,7 @@ def _replay(ds, inputs=None, episode_length_s=None, **options):
         now["t"] = obs.t
         return predict(obs)
 
-    def demonstrated_chunk(batch, generator=None):
+    def demonstrated_chunk(batch, generator=None, initial_sample=None):
         i = min(int(round(now["t"] * 59.94)), last)
         if inputs is not None:
             inputs.append((i, {k: v[0].numpy().copy() for k, v in batch.items()}, policy.spec))
