@@ -15,7 +15,7 @@ from pathlib import Path
 
 from core.console import make_console
 from core.errors import MobilizeError
-from core.runtime.zero_shot import DEFAULT_EMBODIMENTS, table, zero_shot
+from core.runtime.zero_shot import DEFAULT_EMBODIMENTS, failure_lines, table, zero_shot
 
 ROOT = Path(__file__).resolve().parent.parent
 DEMO_RUNS = (
@@ -39,6 +39,8 @@ def main() -> int:
             print(f"error: {exc}", file=sys.stderr)
             return 2
         console.print(table(rows, f"zero-shot: {rel}"))
+        for line in failure_lines(rows):
+            console.print(line)
     console.print(f"done in {time.perf_counter() - start:.0f} s; episode logs (MCAP, open in Foxglove): runs/demo/")
     return 0
 

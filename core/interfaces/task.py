@@ -51,6 +51,11 @@ class Task(ABC):
     def success(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
         """Whether the task is solved in the current state."""
 
+    def unmet_conditions(self, model: mujoco.MjModel, data: mujoco.MjData) -> list[str]:
+        """The success conditions that do not hold, in words (empty: solved). A task that does
+        not break its success down keeps this default: one generic reason when not solved."""
+        return [] if self.success(model, data) else ["task not solved"]
+
     def failure(self, model: mujoco.MjModel, data: mujoco.MjData) -> str:
         """A non-empty reason when the episode must end early (a fall, a forbidden contact)."""
         return ""

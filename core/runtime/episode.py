@@ -232,7 +232,8 @@ class Episode:
                     termination = failure
                     self.record(self.clock.now, "termination", failure, log)
                     break
-            success = termination == "time_limit" and bool(p.task.success(self.model, self.data))
+            unmet = list(p.task.unmet_conditions(self.model, self.data)) if termination == "time_limit" else []
+            success = termination == "time_limit" and not unmet
             result = EpisodeResult(
                 seed=s.seed,
                 success=success,
@@ -244,9 +245,10 @@ class Episode:
                 log_path=str(s.log_path) if s.log_path else None,
                 events=list(self.events),
                 termination=termination,
+                unmet=unmet,
             )
             if log is not None:
-                log.event(self.clock.now, "result", success=success, termination=termination,
+                log.event(self.clock.now, "result", success=success, termination=termination, unmet=unmet,
                           position_error=result.position_error, orientation_error=result.orientation_error)
             return result
         finally:

@@ -72,6 +72,9 @@ class EpisodeResult:
     log_path: str | None = None
     events: list[tuple[float, str, str]] = field(default_factory=list)
     termination: str = "time_limit"
+    #: the task's unmet success conditions at the end of an episode that ran its time (empty:
+    #: success, or the episode ended early: ``termination`` says why)
+    unmet: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -91,6 +94,17 @@ class RunSummary:
     @property
     def position_error(self) -> float:
         return _nanmean([r.position_error for r in self.results])
+
+    def failure_reasons(self) -> dict[str, int]:
+        """How many failed episodes each reason applies to, most frequent first: the early
+        termination, or each success condition still unmet at the end (an episode can count
+        under several)."""
+        counts: dict[str, int] = {}
+        for r in self.results:
+            if not r.success:
+                for reason in r.unmet if r.survived else [r.termination]:
+                    counts[reason] = counts.get(reason, 0) + 1
+        return dict(sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
 
     @property
     def orientation_error(self) -> float:

@@ -90,8 +90,11 @@ def run_episodes(
 
 
 def outcome(result: EpisodeResult) -> str:
-    """``success``, or ``failure (<termination>)``."""
-    return "success" if result.success else f"failure ({result.termination})"
+    """``success``, or ``failure (<termination>)``, with the task's unmet conditions after a colon."""
+    if result.success:
+        return "success"
+    unmet = f": {'; '.join(result.unmet)}" if result.unmet else ""
+    return f"failure ({result.termination}{unmet})"
 
 
 def episode_line(label: str, k: int, n: int, result: EpisodeResult) -> str:

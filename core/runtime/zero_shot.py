@@ -53,6 +53,7 @@ def zero_shot(config_path: Path, embodiments: tuple[str, ...], episodes: int | N
             "success_rate": summary.success_rate, "survival_rate": summary.survival_rate,
             "position_error_cm": 100 * summary.position_error,
             "orientation_error_deg": float(np.degrees(summary.orientation_error)),
+            "failure_reasons": summary.failure_reasons(),
         })
     return rows
 
@@ -70,6 +71,16 @@ def table(rows: list[dict[str, object]], title: str) -> Table:
     return t
 
 
+def failure_lines(rows: list[dict[str, object]]) -> list[str]:
+    """Per embodiment that ran, how many of its failed episodes each reason applies to."""
+    lines = []
+    for r in rows:
+        reasons = r.get("failure_reasons") or {}
+        if reasons:
+            lines.append(f"{r['embodiment']} failures: " + ", ".join(f"{k} {v}" for k, v in reasons.items()))
+    return lines
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("config", type=Path, help="run config whose embodiment line is swapped")
     parser.add_argument("--embodiments", default=",".join(DEFAULT_EMBODIMENTS), help="comma-separated names")
@@ -83,12 +94,15 @@ def run(args: argparse.Namespace) -> int:
     names = tuple(n.strip() for n in args.embodiments.split(",") if n.strip())
     rows = zero_shot(args.config, names, args.episodes, args.output, console)
     console.print(table(rows, f"zero-shot: {args.config}"))
+    for line in failure_lines(rows):
+        console.print(line)
     if args.csv:
         args.csv.parent.mkdir(parents=True, exist_ok=True)
         keys = sorted({k for r in rows for k in r})
         with open(args.csv, "w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=keys)
             writer.writeheader()
-            writer.writerows(rows)
+            writer.writerows({**r, "failure_reasons": "; ".join(f"{k}: {v}" for k, v in r.get("failure_reasons", {}).items())}
+                             for r in rows)  # fmt: skip
         console.print(f"wrote {args.csv}")
     return 0

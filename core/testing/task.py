@@ -34,7 +34,7 @@ def check_frames_and_length(subject) -> None:
 
 @check("tasks")
 def check_reset_is_reproducible(subject) -> None:
-    """Same seed -> same object state; success() is a bool."""
+    """Same seed -> same object state; success() is a bool, and unmet_conditions() is empty exactly then."""
     task, emb = subject.instance, subject.embodiment
     states = []
     for _ in range(2):
@@ -43,6 +43,9 @@ def check_reset_is_reproducible(subject) -> None:
         mujoco.mj_forward(model, data)
         states.append(data.qpos.copy())
         assert isinstance(task.success(model, data), bool), "success() must return a bool"
+        unmet = task.unmet_conditions(model, data)
+        assert all(isinstance(u, str) and u for u in unmet), "unmet_conditions() must be a list of reasons (str)"
+        assert (not unmet) == task.success(model, data), "unmet_conditions() must be empty exactly when success()"
     np.testing.assert_allclose(states[0], states[1], err_msg="reset with the same seed must give the same state")
 
 

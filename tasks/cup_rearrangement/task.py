@@ -143,7 +143,7 @@ class CupRearrangementTask(Task):
         return not self.unmet_conditions(model, data)
 
     def unmet_conditions(self, model: mujoco.MjModel, data: mujoco.MjData) -> list[str]:
-        """The success conditions that do not hold (empty = success); for tests and debugging."""
+        """The success conditions that do not hold (empty = success), in the order checked."""
         o = self.options
         ids = self._cache(model)
         T_cup, T_saucer = self._poses(model, data)

@@ -140,3 +140,23 @@ def test_cameras_requested_by_a_policy_are_rendered(resolved):
     Episode(parts, EpisodeSettings(episode_length_s=0.3)).run()
     assert seen and seen[0].shape == (96, 128, 3) and seen[0].dtype == np.uint8
     assert seen[0].std() > 1.0  # a real picture, not a blank buffer
+
+
+def test_a_failed_episode_names_the_unmet_success_conditions(tmp_path):
+    """Half a second of the scripted cup expert: the cup is not on its saucer yet, and the
+    result, its log and its progress line say which conditions are unmet."""
+    from core.runtime.run import outcome
+
+    config = parse_config({
+        "run": {"episode_length_s": 0.5},
+        "embodiment": {"name": "umi_gripper"},
+        "policy": {"name": "scripted"},
+        "task": {"name": "cup_rearrangement"},
+    })  # fmt: skip
+    result = run_episodes(resolve(config, default_registry()), episodes=1, output_dir=tmp_path).results[0]
+    assert not result.success and result.survived
+    assert "cup not centred on the saucer" in result.unmet and "cup not touching the saucer" in result.unmet
+    assert outcome(result).startswith("failure (time_limit: ") and "cup not centred on the saucer" in outcome(result)
+    with open(result.log_path, "rb") as f:
+        events = [json.loads(m.data) for _, c, m in make_reader(f).iter_messages(topics=["/events"])]
+    assert events[-1]["kind"] == "result" and events[-1]["unmet"] == result.unmet

@@ -114,3 +114,22 @@ def test_empty_summary_is_nan_without_warnings():
         all_nan = RunSummary([result(0, float("nan"), float("nan"))])
         assert math.isnan(all_nan.position_error) and math.isnan(all_nan.orientation_error)
         assert all_nan.success_rate == 1.0
+
+
+def test_failure_reasons_count_unmet_conditions_and_early_terminations():
+    def failed(unmet=(), termination="time_limit"):
+        r = result(0, 0.01, 0.01, success=False, survived=termination == "time_limit")
+        r.unmet, r.termination = list(unmet), termination
+        return r
+
+    summary = RunSummary([
+        result(1, 0.01, 0.01),
+        failed(["handle not to the left"]),
+        failed(["cup not centred on the saucer", "handle not to the left"]),
+        failed(termination="cup fell off the table"),
+        failed(),  # a task without a breakdown reports none here: nothing is made up
+    ])  # fmt: skip
+    assert summary.failure_reasons() == {"handle not to the left": 2, "cup fell off the table": 1,
+                                         "cup not centred on the saucer": 1}  # fmt: skip
+    assert list(summary.failure_reasons())[0] == "handle not to the left"
+    assert RunSummary([result(0, 0.0, 0.0)]).failure_reasons() == {}

@@ -1,0 +1,33 @@
+"""``mobilize zero-shot``: one config on several bodies, one table row each, and why episodes failed."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+from core.cli import main
+from core.runtime.zero_shot import failure_lines
+
+
+def test_failure_lines_name_each_bodys_reasons():
+    rows = [
+        {"embodiment": "ur5e", "status": "ran", "failure_reasons": {"handle not to the left": 3, "cup moving": 1}},
+        {"embodiment": "umi_gripper", "status": "ran", "failure_reasons": {}},
+        {"embodiment": "go2_arx5", "status": "refused", "reason": "no arm"},
+    ]
+    assert failure_lines(rows) == ["ur5e failures: handle not to the left 3, cup moving 1"]
+
+
+def test_zero_shot_prints_the_reasons_and_writes_them_to_the_csv(tmp_path, capsys):
+    config = tmp_path / "cup_short.toml"
+    text = Path("configs/cup_umi_gripper.toml").read_text().replace("seed = 0", "seed = 0\nepisode_length_s = 0.5")
+    config.write_text(text)
+    out_csv = tmp_path / "table.csv"
+    argv = ["zero-shot", str(config), "--embodiments", "umi_gripper", "--episodes", "1", "--output", str(tmp_path),
+            "--csv", str(out_csv)]  # fmt: skip
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "umi_gripper failures: " in printed and "cup not centred on the saucer 1" in printed
+    (row,) = csv.DictReader(out_csv.open())
+    assert row["embodiment"] == "umi_gripper" and float(row["success_rate"]) == 0.0
+    assert "cup not centred on the saucer: 1" in row["failure_reasons"]
