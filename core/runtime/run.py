@@ -90,10 +90,12 @@ def run_episodes(
 
 
 def outcome(result: EpisodeResult) -> str:
-    """``success``, or ``failure (<termination>)``, with the task's unmet conditions after a colon."""
+    """``success``, or ``failure (<termination>)``, then the task's first unmet condition and how
+    many more there are (all of them: ``result.unmet`` and the log's result event)."""
     if result.success:
         return "success"
-    unmet = f": {'; '.join(result.unmet)}" if result.unmet else ""
+    first, *more = result.unmet or [""]
+    unmet = f": {first}" + (f", +{len(more)} more" if more else "") if first else ""
     return f"failure ({result.termination}{unmet})"
 
 

@@ -156,7 +156,7 @@ def test_a_failed_episode_names_the_unmet_success_conditions(tmp_path):
     result = run_episodes(resolve(config, default_registry()), episodes=1, output_dir=tmp_path).results[0]
     assert not result.success and result.survived
     assert "cup not centred on the saucer" in result.unmet and "cup not touching the saucer" in result.unmet
-    assert outcome(result).startswith("failure (time_limit: ") and "cup not centred on the saucer" in outcome(result)
+    assert outcome(result) == f"failure (time_limit: {result.unmet[0]}, +{len(result.unmet) - 1} more)"
     with open(result.log_path, "rb") as f:
         events = [json.loads(m.data) for _, c, m in make_reader(f).iter_messages(topics=["/events"])]
     assert events[-1]["kind"] == "result" and events[-1]["unmet"] == result.unmet

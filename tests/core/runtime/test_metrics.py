@@ -133,3 +133,15 @@ def test_failure_reasons_count_unmet_conditions_and_early_terminations():
                                          "cup not centred on the saucer": 1}  # fmt: skip
     assert list(summary.failure_reasons())[0] == "handle not to the left"
     assert RunSummary([result(0, 0.0, 0.0)]).failure_reasons() == {}
+
+
+def test_outcome_names_the_first_unmet_condition_and_counts_the_rest():
+    from core.runtime.run import outcome
+
+    r = result(0, 0.01, 0.01, success=False)
+    assert outcome(r) == "failure (time_limit)"
+    r.unmet = ["handle not to the left"]
+    assert outcome(r) == "failure (time_limit: handle not to the left)"
+    r.unmet = ["cup not centred on the saucer", "cup moving", "handle not to the left"]
+    assert outcome(r) == "failure (time_limit: cup not centred on the saucer, +2 more)"
+    assert outcome(result(0, 0.01, 0.01)) == "success"
