@@ -103,7 +103,6 @@ BASE_HEIGHT = 0.09  # m, base housing height above the mounting plane
 TCP_OFFSET = 0.205
 #: Flange (DH frame 6) -> TCP, ``(4, 4)``: no rotation, TCP_OFFSET along the tool axis z.
 T_FLANGE_TCP = geo.make_transform(np.eye(3), np.array([0.0, 0.0, TCP_OFFSET]))
-MOUNT_RADIUS = 0.035  # m, cylinder between the flange and the gripper palm
 
 
 def dh_segment(link: LinkSpec) -> np.ndarray:

@@ -51,12 +51,15 @@ def build_spec(*, gravity_compensation: bool = True) -> mujoco.MjSpec:
     add_umi_gripper(spec, wrist_3, ur.T_WRIST3_TCP)
     # the base is welded to the world, so MuJoCo's parent-child filter does not cover this pair
     spec.add_exclude(bodyname1="base", bodyname2=ur.LINKS[0].link)
-    # mount: flange -> back face of the gripper palm (read from the gripper's own geometry)
+    # mount: flange -> back face of the gripper palm (read from the gripper's own geometry), its
+    # radius the palm's half depth: the wrist camera sits above the palm, and a wider mount would
+    # stand out above the palm's back edge in its view, a robot-only feature the hand-held
+    # demonstrations never show (a 35 mm radius did, and sent the policy elsewhere)
     palm = spec.geom("gripper_palm")
     palm_back_to_tcp = -(palm.pos[2] - palm.size[2])
     mount_len = ur.TCP_OFFSET - palm_back_to_tcp
     wrist_3.add_geom(
-        name="gripper_mount", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[ur.MOUNT_RADIUS, mount_len / 2, 0.0],
+        name="gripper_mount", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[palm.size[1], mount_len / 2, 0.0],
         pos=ur.T_WRIST3_FLANGE[:3, 3] + np.array([0.0, 0.0, mount_len / 2]), rgba=JOINT_RGBA, mass=0.0,
     )
     for name in GRIPPER_BODIES:

@@ -119,3 +119,25 @@ def test_camera_to_tcp_in_the_compiled_model(scene):
         np.testing.assert_allclose(geo.relative_transform(T_world_optical, T_world_tcp), T_CAMERA_TCP, atol=1e-9)
     np.testing.assert_allclose(emb.T_camera_tcp, T_CAMERA_TCP)
     np.testing.assert_allclose(T_CAMERA_TCP[:3, 3], [0.0, 0.086, 0.21965])
+
+
+def test_the_wrist_camera_sees_no_part_of_the_mount(scene):
+    """The camera sits above the palm; a mount wider than the palm is deep shows at the bottom of
+    its view, a feature no hand-held demonstration has. Segmentation of the wrist view, at
+    several arm postures (the mount is rigid with the camera, so none may show it)."""
+    _, _, model, data = scene
+    mount = model.geom("gripper_mount").id
+    renderer = mujoco.Renderer(model, 96, 96)
+    renderer.enable_segmentation_rendering()
+    rng = np.random.default_rng(0)
+    try:
+        for q in [ur.HOME_Q, *rng.uniform(-np.pi, np.pi, (3, 6))]:
+            data.qpos[[model.joint(n).qposadr[0] for n in ur.JOINT_NAMES]] = q
+            mujoco.mj_forward(model, data)
+            renderer.update_scene(data, camera="wrist_camera")
+            seg = renderer.render()
+            is_mount = (seg[..., 1] == mujoco.mjtObj.mjOBJ_GEOM) & (seg[..., 0] == mount)
+            assert not is_mount.any(), f"{int(is_mount.sum())} wrist-camera pixels show the mount"
+        assert model.geom_size[mount][0] == pytest.approx(model.geom("gripper_palm").size[1])
+    finally:
+        renderer.close()
