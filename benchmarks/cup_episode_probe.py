@@ -1,0 +1,124 @@
+"""Where cup episodes go wrong: the grasp, the lift and the carry of each episode, per body.
+
+Runs ``--episodes`` episodes of a cup-rearrangement config (default: the shipped diffusion
+policy's) on ``--embodiment`` and prints one line per episode:
+
+* when the fingers first close (1 cm below their starting width) and the TCP's offset from
+  the cup then, across [cm] and in height [cm];
+* when the cup first rises 2 cm, and its highest rise;
+* the cup's largest tilt from upright while lifted [deg] (a cup turning in the fingers);
+* the TCP's speed and acceleration, 95th percentiles over the episode [m/s, m/s²];
+* the final cup-saucer centre distance and the first unmet success condition;
+
+then the counts: grasps within 3 cm (across and in height), lifts, tipped cups (more than
+45 deg while lifted), and the median acceleration percentile. ``--smoothing-window-s``
+overrides ``[run] smoothing_window_s`` (the cross-fade between chunks); ``--hide GEOM`` makes
+geoms transparent for the whole episode (a diagnosis: what the policy does without them; see
+``benchmarks/umi_first_view.py``).
+
+    python benchmarks/cup_episode_probe.py --embodiment ur5e [--episodes 10] [--seed 1000]
+        [--smoothing-window-s 0.3] [--hide cup_rearrangement_pedestal] [CONFIG]
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from core import geometry as geo
+from core.config import PluginChoice, load_config, resolve
+from core.registry import default_registry
+from core.runtime.run import outcome, run_episodes
+
+CONFIG = "configs/cup_umi_diffusion.toml"
+#: physics steps between two samples of an episode's state
+SAMPLE_EVERY = 10
+#: the fingers count as closing this far below their starting width [m]
+CLOSING_M = 0.01
+#: the cup counts as lifted this far above where it stood [m]
+LIFTED_M = 0.02
+#: a grasp within this of the cup, across and in height, counts as on the cup [m]
+ON_CUP_M = 0.03
+#: a lifted cup tilted more than this has turned in the fingers [deg]
+TIPPED_DEG = 45.0
+
+
+def probe(episode, record: dict[str, list]) -> None:
+    """Append the state of ``episode`` to ``record`` (every :data:`SAMPLE_EVERY` physics steps)."""
+    if int(round(episode.clock.now / episode.clock.dt)) % SAMPLE_EVERY:
+        return
+    T_cup, T_saucer = episode.parts.task._poses(episode.model, episode.data)
+    record["t"].append(episode.clock.now)
+    record["width"].append(episode.actuator.read_state(episode.clock.now).gripper_width)
+    record["tcp"].append(episode.true_T_task_tcp()[:3, 3].copy())
+    record["cup"].append(T_cup[:3, 3].copy())
+    record["tilt"].append(np.degrees(geo.tilt_angle(T_cup[:3, :3])))
+    record["saucer"].append(T_saucer[:3, 3].copy())
+
+
+def summarise(record: dict[str, list]) -> dict[str, float]:
+    t, width = np.array(record["t"]), np.array(record["width"])
+    tcp, cup, tilt = np.array(record["tcp"]), np.array(record["cup"]), np.array(record["tilt"])
+    closing = np.nonzero(width < width[0] - CLOSING_M)[0]
+    k = closing[0] if len(closing) else None
+    rise = cup[:, 2] - cup[0, 2]
+    lifted = rise > LIFTED_M
+    dt = t[1] - t[0]
+    velocity = np.gradient(tcp, dt, axis=0)
+    acceleration = np.gradient(velocity, dt, axis=0)
+    return {
+        "close_s": t[k] if k is not None else np.nan,
+        "across_cm": 100 * np.linalg.norm(tcp[k, :2] - cup[k, :2]) if k is not None else np.nan,
+        "height_cm": 100 * (tcp[k, 2] - cup[k, 2]) if k is not None else np.nan,
+        "lift_s": t[np.argmax(lifted)] if lifted.any() else np.nan,
+        "rise_cm": 100 * rise.max(),
+        "tilt_deg": tilt[lifted].max() if lifted.any() else 0.0,
+        "speed_p95": float(np.percentile(np.linalg.norm(velocity, axis=1), 95)),
+        "accel_p95": float(np.percentile(np.linalg.norm(acceleration, axis=1), 95)),
+        "saucer_cm": 100 * np.linalg.norm(cup[-1, :2] - np.array(record["saucer"])[-1, :2]),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("config", nargs="?", default=CONFIG)
+    parser.add_argument("--embodiment", default="umi_gripper")
+    parser.add_argument("--episodes", type=int, default=10)
+    parser.add_argument("--seed", type=int, default=1000, help="seed of the first episode")
+    parser.add_argument("--smoothing-window-s", type=float, help="override [run] smoothing_window_s")
+    parser.add_argument("--hide", nargs="*", default=(), metavar="GEOM", help="geoms made transparent (a diagnosis)")
+    args = parser.parse_args(argv)
+    base = load_config(args.config)
+    run = {"seed": args.seed} | ({"smoothing_window_s": args.smoothing_window_s} if args.smoothing_window_s else {})
+    config = base.model_copy(update={"embodiment": PluginChoice(name=args.embodiment), "controller": None,
+                                     "run": base.run.model_copy(update=run)})  # fmt: skip
+    records: list[dict[str, list]] = []
+
+    def on_start(k, episode):
+        for geom in args.hide:
+            episode.model.geom(geom).rgba[3] = 0.0
+        record: dict[str, list] = {key: [] for key in ("t", "width", "tcp", "cup", "tilt", "saucer")}
+        records.append(record)
+        episode.step_hooks.append(lambda e: probe(e, record))
+
+    def on_episode(k, result):
+        s = summarise(records[k])
+        print(f"{args.embodiment} seed {result.seed}: closes at {s['close_s']:.1f} s, {s['across_cm']:.1f} cm across / "
+              f"{s['height_cm']:+.1f} cm high of the cup; lifts at {s['lift_s']:.1f} s, up to {s['rise_cm']:.1f} cm; "
+              f"tilt while lifted {s['tilt_deg']:.0f} deg; TCP p95 {s['speed_p95']:.2f} m/s, {s['accel_p95']:.1f} m/s²; "
+              f"cup {s['saucer_cm']:.1f} cm from the saucer; {outcome(result)}", flush=True)  # fmt: skip
+
+    summary = run_episodes(resolve(config, default_registry()), args.episodes, on_episode, on_start=on_start)
+    rows = [summarise(r) for r in records]
+    on_cup = sum(r["across_cm"] <= 100 * ON_CUP_M and abs(r["height_cm"]) <= 100 * ON_CUP_M for r in rows)
+    lifts = sum(np.isfinite(r["lift_s"]) for r in rows)
+    tipped = sum(r["tilt_deg"] > TIPPED_DEG for r in rows)
+    print(f"{args.embodiment}: {len(rows)} episodes; grasps on the cup {on_cup}, lifts {lifts}, tipped cups {tipped}, "
+          f"successes {sum(r.success for r in summary.results)}; TCP acceleration p95, median over episodes "
+          f"{np.median([r['accel_p95'] for r in rows]):.1f} m/s²")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
