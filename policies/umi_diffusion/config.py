@@ -64,7 +64,7 @@ class UmiDiffusionOptions(BaseModel):
     num_threads: int | None = Field(None, ge=1, description="torch CPU threads (None: leave torch's setting)")
     denoiser_runtime: Runtime = Field(
         "auto",
-        description="what runs the U-Net's DDIM steps: 'onnxruntime' (a prediction of the shipped checkpoint "
-        "2.7x as fast as eager PyTorch on one CPU thread), 'torchscript' (1.8x), 'eager'; 'auto': onnxruntime "
-        "on a CPU, torchscript on a GPU. The same samples to float round-off",
+        description="what runs the U-Net's DDIM steps: 'onnxruntime' (the whole loop as one graph; a prediction "
+        "of the shipped checkpoint 3.7x as fast as eager PyTorch on one CPU thread), 'torchscript' (1.9x), 'eager'; "
+        "'auto': onnxruntime on a CPU, torchscript on a GPU. The same samples to float round-off",
     )
