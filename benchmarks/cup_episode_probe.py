@@ -27,9 +27,10 @@ import argparse
 import numpy as np
 
 from core import geometry as geo
-from core.config import PluginChoice, load_config, resolve
+from core.config import load_config, resolve
 from core.registry import default_registry
 from core.runtime.run import outcome, run_episodes
+from core.runtime.zero_shot import on_embodiment
 
 CONFIG = "configs/cup_umi_diffusion.toml"
 #: physics steps between two samples of an episode's state
@@ -91,8 +92,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     base = load_config(args.config)
     run = {"seed": args.seed} | ({"smoothing_window_s": args.smoothing_window_s} if args.smoothing_window_s else {})
-    config = base.model_copy(update={"embodiment": PluginChoice(name=args.embodiment), "controller": None,
-                                     "run": base.run.model_copy(update=run)})  # fmt: skip
+    config = on_embodiment(base, args.embodiment)
+    config = config.model_copy(update={"run": config.run.model_copy(update=run)})
     records: list[dict[str, list]] = []
 
     def on_start(k, episode):

@@ -31,9 +31,10 @@ import mujoco
 import numpy as np
 
 from core import geometry as geo
-from core.config import PluginChoice, load_config, resolve
+from core.config import load_config, resolve
 from core.registry import default_registry
 from core.runtime.run import run_episodes
+from core.runtime.zero_shot import on_embodiment
 from core.values import Observation
 
 #: the config the README's zero-shot table runs
@@ -56,7 +57,7 @@ def capture(config_path: str, embodiment: str, seed: int, hidden: tuple[str, ...
     """``(Handover, the inner policy)`` of ``embodiment``'s episode ``seed``; the geoms named in
     ``hidden`` are made transparent first (a diagnosis: what the policy does without them)."""
     base = load_config(config_path)
-    config = base.model_copy(update={"embodiment": PluginChoice(name=embodiment), "controller": None})
+    config = on_embodiment(base, embodiment)
     run = config.run.model_copy(update={"seed": seed, "episode_length_s": HANDOVER_TIMEOUT_S})
     config = config.model_copy(update={"run": run})
     resolved = resolve(config, default_registry())

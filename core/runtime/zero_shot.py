@@ -17,13 +17,19 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from core.config import PluginChoice, load_config, resolve
+from core.config import PluginChoice, RunConfig, load_config, resolve
 from core.console import make_console
 from core.errors import CompatibilityError
 from core.registry import default_registry
 from core.runtime.run import episode_line, run_episodes
 
 DEFAULT_EMBODIMENTS = ("umi_gripper", "ur5e", "go2_arx5")
+
+
+def on_embodiment(config: RunConfig, name: str) -> RunConfig:
+    """``config`` with only its embodiment line changed to ``name`` (and the controller left to
+    that embodiment's default): what a zero-shot run changes."""
+    return config.model_copy(update={"embodiment": PluginChoice(name=name), "controller": None})
 
 
 def zero_shot(config_path: Path, embodiments: tuple[str, ...], episodes: int | None, output: Path | None,
@@ -33,7 +39,7 @@ def zero_shot(config_path: Path, embodiments: tuple[str, ...], episodes: int | N
     base = load_config(config_path)
     rows: list[dict[str, object]] = []
     for name in embodiments:
-        config = base.model_copy(update={"embodiment": PluginChoice(name=name), "controller": None})
+        config = on_embodiment(base, name)
         try:
             resolved = resolve(config, registry, source=f"{config_path} [embodiment={name}]")
         except CompatibilityError as exc:

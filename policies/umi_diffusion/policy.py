@@ -92,12 +92,11 @@ class UmiDiffusionPolicy(TrajectoryPolicy):
         seed = self.options.seed if self.options.seed is not None else int(seed)
         self._generator.manual_seed(seed)
         self.transform_generator.manual_seed(seed + 1)
-        shape = (self.spec.action_horizon, self.spec.action_dim)
-        self._initial_sample = {
-            "fresh": None,
-            "episode": torch.randn(shape, generator=self._generator),
-            "zero": torch.zeros(shape),
-        }[self.options.initial_noise]
+        # the episode's start is drawn in every mode, so the noise each prediction then draws
+        # ("fresh") is the same stream whichever mode a run compares it with
+        episode_sample = torch.randn((self.spec.action_horizon, self.spec.action_dim), generator=self._generator)
+        starts = {"fresh": None, "episode": episode_sample, "zero": torch.zeros_like(episode_sample)}
+        self._initial_sample = starts[self.options.initial_noise]
         self.history.reset()
         self._T_task_start = None
         self._plan: Trajectory | None = None
