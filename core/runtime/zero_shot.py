@@ -77,13 +77,18 @@ def table(rows: list[dict[str, object]], title: str) -> Table:
     return t
 
 
+def reasons_text(reasons: dict[str, int], between: str, separator: str) -> str:
+    """``{reason: count}`` as text: ``reason<between>count`` joined by ``separator``."""
+    return separator.join(f"{k}{between}{v}" for k, v in reasons.items())
+
+
 def failure_lines(rows: list[dict[str, object]]) -> list[str]:
     """Per embodiment that ran, how many of its failed episodes each reason applies to."""
     lines = []
     for r in rows:
         reasons = r.get("failure_reasons") or {}
         if reasons:
-            lines.append(f"{r['embodiment']} failures: " + ", ".join(f"{k} {v}" for k, v in reasons.items()))
+            lines.append(f"{r['embodiment']} failures: {reasons_text(reasons, ' ', ', ')}")
     return lines
 
 
@@ -108,7 +113,6 @@ def run(args: argparse.Namespace) -> int:
         with open(args.csv, "w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=keys)
             writer.writeheader()
-            writer.writerows({**r, "failure_reasons": "; ".join(f"{k}: {v}" for k, v in r.get("failure_reasons", {}).items())}
-                             for r in rows)  # fmt: skip
+            writer.writerows({**r, "failure_reasons": reasons_text(r.get("failure_reasons", {}), ": ", "; ")} for r in rows)
         console.print(f"wrote {args.csv}")
     return 0

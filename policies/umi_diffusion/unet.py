@@ -177,6 +177,8 @@ class ConditionalUnet1D(nn.Module):
         self.final_conv = nn.Sequential(
             Conv1dBlock(c0, c0, cfg.kernel_size, FINAL_BLOCK_GROUPS), nn.Conv1d(c0, cfg.input_dim, 1)
         )
+        #: each residual block's FiLM width, in :meth:`residual_blocks` order (fixed by the architecture)
+        self.film_widths = tuple(block.film_width for block in self.residual_blocks())
 
     def forward(self, sample: torch.Tensor, timestep: torch.Tensor | int, global_cond: torch.Tensor) -> torch.Tensor:
         """``sample`` ``(B, T, A)``, ``timestep`` scalar or ``(B,)``, ``global_cond`` ``(B, G)`` -> ``(B, T, A)``."""
@@ -197,7 +199,7 @@ class ConditionalUnet1D(nn.Module):
     @property
     def film_dim(self) -> int:
         """Width ``F`` of :meth:`film`'s terms."""
-        return sum(block.film_width for block in self.residual_blocks())
+        return sum(self.film_widths)
 
     def film(self, timesteps: torch.Tensor, global_cond: torch.Tensor) -> torch.Tensor:
         """Every residual block's FiLM terms for ``timesteps`` ``(B,)`` and ``global_cond``
@@ -210,7 +212,7 @@ class ConditionalUnet1D(nn.Module):
     def denoise_with_film(self, sample: torch.Tensor, film: torch.Tensor) -> torch.Tensor:
         """The noise prediction ``(B, T, A)`` for ``sample`` ``(B, T, A)`` given :meth:`film`'s
         terms ``(B, F)``."""
-        embeds = iter(torch.split(film, [block.film_width for block in self.residual_blocks()], dim=-1))
+        embeds = iter(torch.split(film, self.film_widths, dim=-1))
         x = sample.transpose(1, 2)
         skips = []
         for res1, res2, down in self.down_modules:
