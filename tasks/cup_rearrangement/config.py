@@ -27,6 +27,11 @@ class CupRearrangementOptions(BaseModel):
         0.004, gt=0, description="success: cup bottom within this height of the saucer's top face [m]"
     )
     max_rest_speed_m_s: float = Field(0.05, gt=0, description="success: the cup moves slower than this [m/s]")
+    decoys: int = Field(
+        0, ge=0, le=12,
+        description="drawn-only boxes redrawn at every reset past the table's near edge, where a robot's "
+        "pedestal or body would stand (tasks.decoys; for demonstrations: 0 leaves the scene and its seeds as they are)",
+    )
 
     @model_validator(mode="after")
     def _check_separation(self) -> CupRearrangementOptions:

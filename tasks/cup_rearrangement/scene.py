@@ -22,6 +22,7 @@ import mujoco
 import numpy as np
 
 from core import geometry as geo
+from tasks.decoys import DecoyRegion, add_decoys
 from tasks.objects import add_pedestal, add_round_wall, add_star_plate, add_table, add_visual_cylinder
 from tasks.scene_kit import base_scene
 
@@ -54,8 +55,18 @@ CUP_RGBA = (0.95, 0.95, 0.92, 1.0)
 SAUCER_RGBA = (0.8, 0.85, 0.95, 1.0)
 
 
-def build_scene(table_height: float, fixed_mount_xy: tuple[float, float] | None) -> mujoco.MjSpec:
-    """The world without the robot; a pedestal up to the table height at ``fixed_mount_xy`` (world)."""
+def decoy_region(table_height: float) -> DecoyRegion:
+    """Past the table's near edge (task x < -0.25 m), from the floor to 0.12 m above the top:
+    where the UR5e's pedestal and the Go2's body and thighs stand."""
+    return DecoyRegion(
+        centre_lo=(-0.7, -0.35, -table_height), centre_hi=(-0.25, 0.35, 0.12),
+        half_size_lo=(0.03, 0.03, 0.03), half_size_hi=(0.15, 0.15, 0.15), x_max=-0.25,
+    )
+
+
+def build_scene(table_height: float, fixed_mount_xy: tuple[float, float] | None, decoys: int = 0) -> mujoco.MjSpec:
+    """The world without the robot; a pedestal up to the table height at ``fixed_mount_xy`` (world);
+    ``decoys`` hidden drawn-only boxes (:mod:`tasks.decoys`, placed at reset)."""
     spec = base_scene(NAME, camera_pos=(0.9, -0.9, table_height + 0.8), camera_target=(0.0, 0.0, table_height))
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC  # isotropic friction
     add_table(spec, f"{NAME}_table", (0.0, 0.0), TABLE_HALF_SIZE, table_height)
@@ -63,6 +74,7 @@ def build_scene(table_height: float, fixed_mount_xy: tuple[float, float] | None)
         add_pedestal(spec, f"{NAME}_pedestal", fixed_mount_xy, table_height, PEDESTAL_HALF_WIDTH)
     _add_cup(spec)
     _add_saucer(spec)
+    add_decoys(spec, NAME, decoys)
     return spec
 
 

@@ -14,6 +14,10 @@ Success (see :meth:`CupRearrangementTask.success`), all of:
   than ``max_rest_speed_m_s``;
 * the handle direction within ``handle_tolerance_deg`` of the task's +y.
 
+With ``decoys`` > 0 the reset then draws that many decoys (:mod:`tasks.decoys`) in
+:func:`~tasks.cup_rearrangement.scene.decoy_region`, after the objects, so the objects'
+placement of a seed is the same with and without them.
+
 Failure (ends the episode early): the cup or the saucer falls off the table.
 """
 
@@ -31,6 +35,7 @@ from core.registry import BuildContext
 from core.umi import R_TCP_DOWN
 from tasks.cup_rearrangement import scene as sc
 from tasks.cup_rearrangement.config import CupRearrangementOptions
+from tasks.decoys import draw_decoys
 from tasks.objects import (
     body_geoms,
     free_pose,
@@ -73,7 +78,7 @@ class CupRearrangementTask(Task):
 
     def build_scene(self) -> mujoco.MjSpec:
         mount = (FIXED_MOUNT_X, 0.0) if self._fixed_mount else None
-        return sc.build_scene(self.options.table_height_m, mount)
+        return sc.build_scene(self.options.table_height_m, mount, self.options.decoys)
 
     def robot_placement(self, embodiment: Embodiment) -> np.ndarray:
         return place_embodiment(
@@ -117,6 +122,9 @@ class CupRearrangementTask(Task):
         self.set_object_pose(model, data, "cup_pose", sc.cup_transform(*cup_xy, handle, lift))
         T_saucer = geo.make_transform(geo.yaw_rotation(saucer_yaw), np.array([*saucer_xy, lift]))
         self.set_object_pose(model, data, "saucer_pose", T_saucer)
+        if o.decoys:
+            region = sc.decoy_region(o.table_height_m)
+            draw_decoys(model, sc.NAME, o.decoys, region, self.T_world_task, rng)
         self._cache(model)
 
     @staticmethod
