@@ -57,8 +57,9 @@ def draw_decoys(
     rng: np.random.Generator,
 ) -> np.ndarray:
     """Place the ``count`` decoys of ``prefix`` at random in ``region``; edits ``model`` (pose,
-    size, colour of those bodies and geoms only; the poses take effect at the next forward pass). Returns their ``(count, 2, 3)`` boxes ``(lo, hi)`` in the
-    task frame (axis-aligned bounds of the yawed boxes), for tests and diagnostics."""
+    size, colour of those bodies and geoms only; the poses take effect at the next forward
+    pass). Returns their ``(count, 2, 3)`` boxes ``(lo, hi)`` in the task frame (axis-aligned
+    bounds of the yawed boxes), for tests and diagnostics."""
     lo, hi = np.asarray(region.centre_lo, float), np.asarray(region.centre_hi, float)
     size_lo, size_hi = np.asarray(region.half_size_lo, float), np.asarray(region.half_size_hi, float)
     bounds = np.zeros((count, 2, 3))
