@@ -35,3 +35,8 @@ class IKOptions(BaseModel):
     velocity_scale: float = Field(
         1.0, gt=0.0, le=1.0, description="fraction of the model's joint velocity limits the targets may use"
     )
+    acceleration_limit: float | None = Field(
+        None, gt=0.0,
+        description="largest joint target acceleration [rad/s²], braking so it does not overshoot "
+        "(embodiments.ur5e.ik.acceleration); None: only the velocity limits",
+    )

@@ -12,7 +12,10 @@ Each step at ``rate_hz`` (50 Hz default, up to 125 Hz for a UR servo loop):
 3. :class:`~embodiments.ur5e.ik.solver.DLSSolver` iterates from the previous joint target (not
    the measured ``q``: the targets form a smooth sequence the servo follows), at most
    ``velocity_scale * velocity_limit / rate_hz`` per joint and step, clipped into the limits.
-4. The command carries the joint target, its velocity ``(q_k - q_{k-1}) rate_hz`` as a
+4. With ``acceleration_limit`` set, :class:`~embodiments.ur5e.ik.acceleration.AccelerationLimiter`
+   moves the command towards that solution no faster than the limit allows (and holding
+   restarts it at rest).
+5. The command carries the joint target, its velocity ``(q_k - q_{k-1}) rate_hz`` as a
    feed-forward, no torque, and the preview's gripper width clipped to the embodiment's range.
 """
 
@@ -24,6 +27,7 @@ from core import geometry as geo
 from core.errors import CompatibilityError
 from core.interfaces.controller import Controller
 from core.values import JointCommand, OdometryReading, PreviewTargets, RobotState
+from embodiments.ur5e.ik.acceleration import AccelerationLimiter
 from embodiments.ur5e.ik.config import IKOptions
 from embodiments.ur5e.ik.kinematics import ArmKinematics, KinematicArm
 from embodiments.ur5e.ik.solver import DLSSolver, IKResult
@@ -42,6 +46,9 @@ class IKController(Controller):
         self.preview_offsets = np.array([lookahead])
         self.gripper_range = (float(gripper_range[0]), float(gripper_range[1]))
         self._max_delta = self.options.velocity_scale * kinematics.velocity_limit / self.rate_hz
+        limit = self.options.acceleration_limit
+        self._limiter = (None if limit is None else
+                         AccelerationLimiter(limit, 1.0 / self.rate_hz, self.solver.q_lower, self.solver.q_upper))  # fmt: skip
         n = len(kinematics.joint_names)
         self._zeros = np.zeros(n)
         self._q: np.ndarray = np.zeros(n)
@@ -62,18 +69,25 @@ class IKController(Controller):
         self._q = np.clip(np.asarray(state.q, dtype=np.float64), self.solver.q_lower, self.solver.q_upper)
         self._gripper = float(np.clip(state.gripper_width, *self.gripper_range))
         self.last_result = None
+        if self._limiter is not None:
+            self._limiter.reset(self._q)
 
     def step(self, state: RobotState, odometry: OdometryReading, preview: PreviewTargets | None) -> JointCommand:
         if preview is None or not odometry.valid:
             self.last_result = None
+            if self._limiter is not None:
+                self._limiter.reset(self._q)
             return JointCommand(state.t, self._q.copy(), self._zeros.copy(), self._zeros.copy(), self._gripper, hold=True)
         T_base_target = self._T_base_task(odometry.T_task_base) @ preview.T_task_tcp[0]
         result = self.solver.solve(self._q, T_base_target, max_delta=self._max_delta)
-        velocity = (result.q - self._q) * self.rate_hz
-        self._q = result.q
+        q = result.q
+        if self._limiter is not None:
+            q = self._limiter.step(q)
+        velocity = (q - self._q) * self.rate_hz
+        self._q = q
         self._gripper = float(np.clip(preview.gripper_width[0], *self.gripper_range))
         self.last_result = result
-        return JointCommand(state.t, result.q.copy(), velocity, self._zeros.copy(), self._gripper)
+        return JointCommand(state.t, q.copy(), velocity, self._zeros.copy(), self._gripper)
 
 
 def build_ik_controller(options: IKOptions, context) -> IKController:

@@ -108,3 +108,27 @@ def test_options_forbid_unknown_fields():
 
     with pytest.raises(ValidationError):
         IKOptions(rate=50.0)
+
+
+def test_the_acceleration_limit_bounds_joint_acceleration_and_still_reaches_the_target(ur5e):
+    """A TCP target 0.2 rad per joint away, a jump: unlimited, the first step moves at the
+    velocity limit at once; with 4 rad/s², no step changes a joint velocity by more than
+    4 * dt, and the TCP still gets there."""
+    odo = OdometryReading(0.0, np.eye(4), True)
+    goal_q = ur.HOME_Q + np.array([0.2, -0.2, 0.2, 0.2, -0.2, 0.2])
+    for limit in (None, 4.0):
+        controller = IKController(ur5e.arm_kinematics(), IKOptions(acceleration_limit=limit), ur5e.gripper_range)
+        controller.reset(state_at(controller, ur.HOME_Q))
+        T_goal = controller.solver.forward(goal_q)
+        velocity = np.zeros(6)
+        dv = []
+        for k in range(150):
+            cmd = controller.step(state_at(controller, ur.HOME_Q, t=k / 50.0), odo, preview(T_goal, t=k / 50.0))
+            dv.append(np.abs(cmd.velocity - velocity).max())
+            velocity = cmd.velocity
+        reached = controller.solver.forward(cmd.position)
+        assert np.linalg.norm(reached[:3, 3] - T_goal[:3, 3]) < 1e-3
+        if limit is None:
+            assert dv[0] > 10 * 4.0 / 50.0
+        else:
+            assert max(dv) <= limit / 50.0 + 1e-9
