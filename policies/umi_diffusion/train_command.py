@@ -91,6 +91,6 @@ def run(args: argparse.Namespace) -> int:
                           image_obs_horizon=args.image_obs_horizon, low_dim_obs_horizon=args.low_dim_obs_horizon,
                           low_dim_noise=args.low_dim_noise, use_commands=args.use_commands,
                           encoder_from=args.encoder_from, init_from=args.init_from)  # fmt: skip
-    print(f"wrote {result.checkpoint} after {result.steps} steps in {result.seconds:.1f} s; "
-          f"final loss {result.losses[-1]:.4f}")
+    loss = f"final loss {result.losses[-1]:.4f}" if result.losses else "the encoder only (--steps 0)"
+    print(f"wrote {result.checkpoint} after {result.steps} steps in {result.seconds:.1f} s; {loss}")
     return 0

@@ -243,6 +243,20 @@ def test_training_on_a_frozen_encoder_keeps_it_and_writes_a_runnable_checkpoint(
     assert not torch.equal(std, torch.ones_like(std)), "the feature statistics are saved with the weights"
 
 
+def test_the_encoder_only_mode_runs_from_the_command_line(dataset, tmp_path, capsys):
+    """``train-policy --steps 0`` pre-trains the encoder, writes it and says so (no U-Net loss)."""
+    from core.cli import main
+
+    path, _ = dataset
+    out = tmp_path / "encoder.ckpt"
+    argv = ["train-policy", str(path), str(out), "--size", "small", "--steps", "0", "--encoder-pretrain-steps", "2",
+            "--encoder-pretrain-batch-size", "4"]  # fmt: skip
+    assert main(argv) == 0
+    assert out.is_file()
+    last = capsys.readouterr().out.splitlines()[-1]
+    assert last.startswith(f"wrote {out} after 0 steps") and last.endswith("the encoder only (--steps 0)")
+
+
 def test_low_dim_noise_perturbs_only_the_low_dim_part(dataset):
     _, ds = dataset
     model = _model(ds).eval()
