@@ -38,7 +38,7 @@ class DecoyRegion:
 
 
 def decoy_names(prefix: str, count: int) -> list[str]:
-    """Geom names of ``count`` decoys: ``{prefix}_decoy{i}``."""
+    """Body and geom names of ``count`` decoys: ``{prefix}_decoy{i}``."""
     return [f"{prefix}_decoy{i}" for i in range(count)]
 
 
