@@ -4,13 +4,16 @@ Runs ``--episodes`` episodes of a cup-rearrangement config (default: the shipped
 policy's) on ``--embodiment`` and prints one line per episode:
 
 * when the fingers first close (1 cm below their starting width) and the TCP's offset from
-  the cup then, across [cm] and in height [cm];
+  the cup then, across [cm] and in height [cm], and where the cup's axis then is in the TCP
+  frame [cm]: along x the fingers close on it, along y (the pads' width, ±1.2 cm) it is
+  squeezed out sideways when it lies beyond a pad's edge;
 * when the cup first rises 2 cm, and its highest rise;
 * the cup's largest tilt from upright while lifted [deg] (a cup turning in the fingers);
 * the TCP's speed and acceleration, 95th percentiles over the episode [m/s, m/s²];
 * the final cup-saucer centre distance and the first unmet success condition;
 
-then the counts: grasps within 3 cm (across and in height), lifts, tipped cups (more than
+then the counts: grasps within 3 cm (across and in height), how many of those close with the
+cup's axis beyond a pad's edge (and how many of those tip it), lifts, tipped cups (more than
 45 deg while lifted), and the median acceleration percentile. ``--smoothing-window-s``
 overrides ``[run] smoothing_window_s`` (the cross-fade between chunks); ``--hide GEOM`` makes
 geoms transparent for the whole episode (a diagnosis: what the policy does without them; see
@@ -31,6 +34,7 @@ from core.config import load_config, resolve
 from core.registry import default_registry
 from core.runtime.run import outcome, run_episodes
 from core.runtime.zero_shot import on_embodiment
+from embodiments.umi_gripper.geometry import PAD_HALF_WIDTH
 
 CONFIG = "configs/cup_umi_diffusion.toml"
 #: physics steps between two samples of an episode's state
@@ -49,11 +53,15 @@ def probe(episode, record: dict[str, list]) -> None:
     """Append the state of ``episode`` to ``record`` (every :data:`SAMPLE_EVERY` physics steps)."""
     if int(round(episode.clock.now / episode.clock.dt)) % SAMPLE_EVERY:
         return
-    T_cup, T_saucer = episode.parts.task._poses(episode.model, episode.data)
+    truth = episode.parts.task.privileged_state(episode.model, episode.data)
+    T_cup, T_saucer = truth["cup_pose"], truth["saucer_pose"]
+    T_task_tcp = episode.true_T_task_tcp()
+    axis = T_cup[:3, 3] + T_cup[:3, 2] * truth["cup_height"] / 2  # the middle of the cup's axis
     record["t"].append(episode.clock.now)
     record["width"].append(episode.actuator.read_state(episode.clock.now).gripper_width)
-    record["tcp"].append(episode.true_T_task_tcp()[:3, 3].copy())
+    record["tcp"].append(T_task_tcp[:3, 3].copy())
     record["cup"].append(T_cup[:3, 3].copy())
+    record["cup_in_tcp"].append(geo.transform_points(geo.invert_transform(T_task_tcp), axis))
     record["tilt"].append(np.degrees(geo.tilt_angle(T_cup[:3, :3])))
     record["saucer"].append(T_saucer[:3, 3].copy())
 
@@ -72,6 +80,7 @@ def summarise(record: dict[str, list]) -> dict[str, float]:
         "close_s": t[k] if k is not None else np.nan,
         "across_cm": 100 * np.linalg.norm(tcp[k, :2] - cup[k, :2]) if k is not None else np.nan,
         "height_cm": 100 * (tcp[k, 2] - cup[k, 2]) if k is not None else np.nan,
+        "cup_in_tcp_cm": 100 * np.array(record["cup_in_tcp"])[k] if k is not None else np.full(3, np.nan),
         "lift_s": t[np.argmax(lifted)] if lifted.any() else np.nan,
         "rise_cm": 100 * rise.max(),
         "tilt_deg": tilt[lifted].max() if lifted.any() else 0.0,
@@ -79,6 +88,15 @@ def summarise(record: dict[str, list]) -> dict[str, float]:
         "accel_p95": float(np.percentile(np.linalg.norm(acceleration, axis=1), 95)),
         "saucer_cm": 100 * np.linalg.norm(cup[-1, :2] - np.array(record["saucer"])[-1, :2]),
     }
+
+
+def grasped_on_cup(row: dict[str, float]) -> bool:
+    """Whether the fingers of a :func:`summarise` row first closed within :data:`ON_CUP_M` of the cup."""
+    return row["across_cm"] <= 100 * ON_CUP_M and abs(row["height_cm"]) <= 100 * ON_CUP_M
+
+
+def fmt_cm(v: np.ndarray) -> str:
+    return "(" + ", ".join(f"{x:+.1f}" for x in v) + ")"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -99,23 +117,26 @@ def main(argv: list[str] | None = None) -> int:
     def on_start(k, episode):
         for geom in args.hide:
             episode.model.geom(geom).rgba[3] = 0.0
-        record: dict[str, list] = {key: [] for key in ("t", "width", "tcp", "cup", "tilt", "saucer")}
+        record: dict[str, list] = {key: [] for key in ("t", "width", "tcp", "cup", "cup_in_tcp", "tilt", "saucer")}
         records.append(record)
         episode.step_hooks.append(lambda e: probe(e, record))
 
     def on_episode(k, result):
         s = summarise(records[k])
         print(f"{args.embodiment} seed {result.seed}: closes at {s['close_s']:.1f} s, {s['across_cm']:.1f} cm across / "
-              f"{s['height_cm']:+.1f} cm high of the cup; lifts at {s['lift_s']:.1f} s, up to {s['rise_cm']:.1f} cm; "
+              f"{s['height_cm']:+.1f} cm high of the cup, its axis at {fmt_cm(s['cup_in_tcp_cm'])} cm in the TCP frame; "
+              f"lifts at {s['lift_s']:.1f} s, up to {s['rise_cm']:.1f} cm; "
               f"tilt while lifted {s['tilt_deg']:.0f} deg; TCP p95 {s['speed_p95']:.2f} m/s, {s['accel_p95']:.1f} m/s²; "
               f"cup {s['saucer_cm']:.1f} cm from the saucer; {outcome(result)}", flush=True)  # fmt: skip
 
     summary = run_episodes(resolve(config, default_registry()), args.episodes, on_episode, on_start=on_start)
     rows = [summarise(r) for r in records]
-    on_cup = sum(r["across_cm"] <= 100 * ON_CUP_M and abs(r["height_cm"]) <= 100 * ON_CUP_M for r in rows)
+    on_cup = sum(map(grasped_on_cup, rows))
+    off_pads = [r for r in rows if grasped_on_cup(r) and abs(r["cup_in_tcp_cm"][1]) > 100 * PAD_HALF_WIDTH]
     lifts = sum(np.isfinite(r["lift_s"]) for r in rows)
     tipped = sum(r["tilt_deg"] > TIPPED_DEG for r in rows)
-    print(f"{args.embodiment}: {len(rows)} episodes; grasps on the cup {on_cup}, lifts {lifts}, tipped cups {tipped}, "
+    print(f"{args.embodiment}: {len(rows)} episodes; grasps on the cup {on_cup} ({len(off_pads)} beyond a pad's edge, "
+          f"{sum(r['tilt_deg'] > TIPPED_DEG for r in off_pads)} of them tipping it), lifts {lifts}, tipped cups {tipped}, "
           f"successes {sum(r.success for r in summary.results)}; TCP acceleration p95, median over episodes "
           f"{np.median([r['accel_p95'] for r in rows]):.1f} m/s²")  # fmt: skip
     return 0

@@ -17,6 +17,7 @@ from core.umi import CAMERA_TO_TCP_TRANSLATION, GRIPPER_MAX_WIDTH, R_OPTICAL_MJC
 
 __all__ = ["CAMERA_TO_TCP_TRANSLATION", "GRIPPER_MAX_WIDTH", "R_OPTICAL_MJCAMERA", "T_CAMERA_TCP", "add_umi_gripper"]
 FINGER_LENGTH = 0.08  # m, along the TCP z
+PAD_HALF_WIDTH = 0.012  # m, half the finger pads' width, along the TCP y
 FINGER_MASS = 0.03  # kg each
 PALM_MASS = 0.35  # kg (palm, camera, mount)
 WRIST_CAMERA_FOVY = 70.0  # deg; GoPro fisheye cropped to the 224 px policy input
@@ -64,7 +65,7 @@ def add_umi_gripper(
             range=[0.0, half], damping=5.0, armature=0.01,
         )
         finger.add_geom(
-            name=f"finger_{side}_pad", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.006, 0.012, FINGER_LENGTH / 2],
+            name=f"finger_{side}_pad", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.006, PAD_HALF_WIDTH, FINGER_LENGTH / 2],
             pos=[sign * 0.006, 0.0, -FINGER_LENGTH / 2], mass=FINGER_MASS,
             friction=[1.5, 0.02, 0.001], condim=4, solref=[0.01, 1.0], solimp=[0.95, 0.99, 0.001, 0.5, 2.0],
             rgba=[0.9, 0.9, 0.9, 1], priority=1,
