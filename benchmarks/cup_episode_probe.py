@@ -6,15 +6,16 @@ policy's) on ``--embodiment`` and prints one line per episode:
 * when the fingers first close (1 cm below their starting width) and the TCP's offset from
   the cup then, across [cm] and in height [cm], and where the cup's axis then is in the TCP
   frame [cm]: along x the fingers close on it, along y (the pads' width, ±1.2 cm) it is
-  squeezed out sideways when it lies beyond a pad's edge;
+  squeezed out sideways when it lies beyond a pad's edge; and how far the TCP then is from
+  the planned trajectory's point for that instant [cm] (the controller's lag);
 * when the cup first rises 2 cm, and its highest rise;
 * the cup's largest tilt from upright while lifted [deg] (a cup turning in the fingers);
 * the TCP's speed and acceleration, 95th percentiles over the episode [m/s, m/s²];
 * the final cup-saucer centre distance and the first unmet success condition;
 
 then the counts: grasps within 3 cm (across and in height), how many of those close with the
-cup's axis beyond a pad's edge (and how many of those tip it), lifts, tipped cups (more than
-45 deg while lifted), and the median acceleration percentile. ``--smoothing-window-s``
+cup's axis beyond a pad's edge (and how many of those tip it) and their largest lag, lifts,
+tipped cups (more than 45 deg while lifted), and the median acceleration percentile. ``--smoothing-window-s``
 overrides ``[run] smoothing_window_s`` (the cross-fade between chunks); ``--hide GEOM`` makes
 geoms transparent for the whole episode (a diagnosis: what the policy does without them; see
 ``benchmarks/umi_first_view.py``).
@@ -62,6 +63,9 @@ def probe(episode, record: dict[str, list]) -> None:
     record["tcp"].append(T_task_tcp[:3, 3].copy())
     record["cup"].append(T_cup[:3, 3].copy())
     record["cup_in_tcp"].append(geo.transform_points(geo.invert_transform(T_task_tcp), axis))
+    planned = episode.buffer.current
+    target = planned.sample_transforms(episode.clock.now)[0][:3, 3] if planned is not None else np.full(3, np.nan)
+    record["target"].append(target)
     record["tilt"].append(np.degrees(geo.tilt_angle(T_cup[:3, :3])))
     record["saucer"].append(T_saucer[:3, 3].copy())
 
@@ -81,6 +85,7 @@ def summarise(record: dict[str, list]) -> dict[str, float]:
         "across_cm": 100 * np.linalg.norm(tcp[k, :2] - cup[k, :2]) if k is not None else np.nan,
         "height_cm": 100 * (tcp[k, 2] - cup[k, 2]) if k is not None else np.nan,
         "cup_in_tcp_cm": 100 * np.array(record["cup_in_tcp"])[k] if k is not None else np.full(3, np.nan),
+        "lag_cm": 100 * np.linalg.norm(np.array(record["target"])[k] - tcp[k]) if k is not None else np.nan,
         "lift_s": t[np.argmax(lifted)] if lifted.any() else np.nan,
         "rise_cm": 100 * rise.max(),
         "tilt_deg": tilt[lifted].max() if lifted.any() else 0.0,
@@ -117,14 +122,15 @@ def main(argv: list[str] | None = None) -> int:
     def on_start(k, episode):
         for geom in args.hide:
             episode.model.geom(geom).rgba[3] = 0.0
-        record: dict[str, list] = {key: [] for key in ("t", "width", "tcp", "cup", "cup_in_tcp", "tilt", "saucer")}
+        record: dict[str, list] = {key: [] for key in ("t", "width", "tcp", "target", "cup", "cup_in_tcp", "tilt", "saucer")}
         records.append(record)
         episode.step_hooks.append(lambda e: probe(e, record))
 
     def on_episode(k, result):
         s = summarise(records[k])
         print(f"{args.embodiment} seed {result.seed}: closes at {s['close_s']:.1f} s, {s['across_cm']:.1f} cm across / "
-              f"{s['height_cm']:+.1f} cm high of the cup, its axis at {fmt_cm(s['cup_in_tcp_cm'])} cm in the TCP frame; "
+              f"{s['height_cm']:+.1f} cm high of the cup, its axis at {fmt_cm(s['cup_in_tcp_cm'])} cm in the TCP frame, the TCP "
+              f"{s['lag_cm']:.1f} cm from its target; "
               f"lifts at {s['lift_s']:.1f} s, up to {s['rise_cm']:.1f} cm; "
               f"tilt while lifted {s['tilt_deg']:.0f} deg; TCP p95 {s['speed_p95']:.2f} m/s, {s['accel_p95']:.1f} m/s²; "
               f"cup {s['saucer_cm']:.1f} cm from the saucer; {outcome(result)}", flush=True)  # fmt: skip
@@ -132,11 +138,13 @@ def main(argv: list[str] | None = None) -> int:
     summary = run_episodes(resolve(config, default_registry()), args.episodes, on_episode, on_start=on_start)
     rows = [summarise(r) for r in records]
     on_cup = sum(map(grasped_on_cup, rows))
+    lag = [r["lag_cm"] for r in rows if grasped_on_cup(r)]
     off_pads = [r for r in rows if grasped_on_cup(r) and abs(r["cup_in_tcp_cm"][1]) > 100 * PAD_HALF_WIDTH]
     lifts = sum(np.isfinite(r["lift_s"]) for r in rows)
     tipped = sum(r["tilt_deg"] > TIPPED_DEG for r in rows)
     print(f"{args.embodiment}: {len(rows)} episodes; grasps on the cup {on_cup} ({len(off_pads)} beyond a pad's edge, "
-          f"{sum(r['tilt_deg'] > TIPPED_DEG for r in off_pads)} of them tipping it), lifts {lifts}, tipped cups {tipped}, "
+          f"{sum(r['tilt_deg'] > TIPPED_DEG for r in off_pads)} of them tipping it; the TCP "
+          f"{np.nanmax(lag) if lag else np.nan:.1f} cm from its target at most), lifts {lifts}, tipped cups {tipped}, "
           f"successes {sum(r.success for r in summary.results)}; TCP acceleration p95, median over episodes "
           f"{np.median([r['accel_p95'] for r in rows]):.1f} m/s²")  # fmt: skip
     return 0
