@@ -15,10 +15,10 @@ policy's) on ``--embodiment`` and prints one line per episode:
 
 then the counts: grasps within 3 cm (across and in height), how many of those close with the
 cup's axis beyond a pad's edge (and how many of those tip it) and their largest lag, lifts,
-tipped cups (more than 45 deg while lifted), and the median acceleration percentile. ``--smoothing-window-s``
-overrides ``[run] smoothing_window_s`` (the cross-fade between chunks); ``--hide GEOM`` makes
-geoms transparent for the whole episode (a diagnosis: what the policy does without them; see
-``benchmarks/umi_first_view.py``).
+tipped cups (more than 45 deg while lifted), and the median acceleration percentile.
+``--smoothing-window-s`` overrides ``[run] smoothing_window_s`` (the cross-fade between
+chunks); ``--hide GEOM`` makes geoms transparent for the whole episode (a diagnosis: what the
+policy does without them; see ``benchmarks/umi_first_view.py``).
 
     python benchmarks/cup_episode_probe.py --embodiment ur5e [--episodes 10] [--seed 1000]
         [--smoothing-window-s 0.3] [--hide cup_rearrangement_pedestal] [CONFIG]
