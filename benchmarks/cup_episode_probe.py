@@ -137,12 +137,12 @@ def main(argv: list[str] | None = None) -> int:
 
     summary = run_episodes(resolve(config, default_registry()), args.episodes, on_episode, on_start=on_start)
     rows = [summarise(r) for r in records]
-    on_cup = sum(map(grasped_on_cup, rows))
-    lag = [r["lag_cm"] for r in rows if grasped_on_cup(r)]
-    off_pads = [r for r in rows if grasped_on_cup(r) and abs(r["cup_in_tcp_cm"][1]) > 100 * PAD_HALF_WIDTH]
+    grasps = [r for r in rows if grasped_on_cup(r)]
+    lag = [r["lag_cm"] for r in grasps]
+    off_pads = [r for r in grasps if abs(r["cup_in_tcp_cm"][1]) > 100 * PAD_HALF_WIDTH]
     lifts = sum(np.isfinite(r["lift_s"]) for r in rows)
     tipped = sum(r["tilt_deg"] > TIPPED_DEG for r in rows)
-    print(f"{args.embodiment}: {len(rows)} episodes; grasps on the cup {on_cup} ({len(off_pads)} beyond a pad's edge, "
+    print(f"{args.embodiment}: {len(rows)} episodes; grasps on the cup {len(grasps)} ({len(off_pads)} beyond a pad's edge, "
           f"{sum(r['tilt_deg'] > TIPPED_DEG for r in off_pads)} of them tipping it; the TCP "
           f"{np.nanmax(lag) if lag else np.nan:.1f} cm from its target at most), lifts {lifts}, tipped cups {tipped}, "
           f"successes {sum(r.success for r in summary.results)}; TCP acceleration p95, median over episodes "
