@@ -25,7 +25,8 @@ UMI's: features that say where things are. Two stages (``mobilize train-policy
    policy never sees them; they only tell the encoder what to look for.
    The head is discarded.
 2. The encoder is frozen. :func:`cached_features` runs it once over every frame with the
-   inference-time ``"deterministic"`` transform (centre crop + resize, no colour jitter);
+   inference-time ``"deterministic"`` transform (centre crop + resize, no colour jitter), or
+   reads the features an earlier training with the same encoder left on disk (:mod:`.feature_cache`);
    :func:`standardise_features` stores the features' mean and standard deviation in a CNN
    encoder, whose output is then unit-variance like the normalised low-dim observations (raw
    keypoints move by a few hundredths between scenes); :class:`CachedSamples` serves batches
@@ -51,6 +52,7 @@ from core.errors import ConfigError
 from policies.umi_diffusion.augment import MODES, ImageTransform
 from policies.umi_diffusion.cnn import ConvEncoder
 from policies.umi_diffusion.dataset import UmiDataset, history_frames, make_sample, sample_batch
+from policies.umi_diffusion.feature_cache import FeatureCache, encoder_digest, episode_digest
 from policies.umi_diffusion.model import UmiDiffusionModel
 from policies.umi_diffusion.observation import prepare_image
 
@@ -288,27 +290,48 @@ def pretrain_encoder_on_views(
 
 @torch.no_grad()
 def cached_features(model: UmiDiffusionModel, ds: UmiDataset, device: torch.device,
-                    log: Callable[[str], None] | None = print) -> dict[str, torch.Tensor]:  # fmt: skip
+                    log: Callable[[str], None] | None = print,
+                    cache: FeatureCache | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
     """``{rgb key: (N, D)}``: the (frozen) image encoder's features of every frame, through the
-    ``"deterministic"`` transform the deployed policy uses."""
+    ``"deterministic"`` transform the deployed policy uses; computed per episode, in batches of
+    :data:`CACHE_BATCH`, or read from ``cache`` (:mod:`.feature_cache`), which then keeps the
+    episodes it did not hold."""
     encoder = model.obs_encoder
     transform = ImageTransform(model.spec.augment, "deterministic")
+    settings = {**model.spec.augment.to_dict(), "mode": transform.mode}
+    bounds = np.concatenate([[0], ds.episode_ends]).astype(np.int64)
     out = {}
-    every = max(CACHE_BATCH, CACHE_PROGRESS_FRAMES // CACHE_BATCH * CACHE_BATCH)
     for key in model.spec.rgb_keys:
-        chunks = []
-        t0 = time.perf_counter()
-        for start in range(0, len(ds), CACHE_BATCH):
-            stop = min(len(ds), start + CACHE_BATCH)
-            images = np.stack([prepare_image(ds.images[j], key.shape[1:]) for j in range(start, stop)])
-            chunks.append(encoder.image_features(key.name, torch.from_numpy(images).to(device), transform))
-            if log is not None and stop % every == 0 and stop < len(ds):
-                rate = stop / (time.perf_counter() - t0)
-                log(f"caching {key.name} features: {stop}/{len(ds)} frames, {rate:.0f} frames/s, "
-                    f"{(len(ds) - stop) / rate / 60:.1f} min left")  # fmt: skip
-        out[key.name] = torch.cat(chunks)
+        digest = None if cache is None else encoder_digest(encoder.key_model_map[key.name], settings, key.shape)
+        chunks: list[torch.Tensor] = []
+        t0, done, computed, reused, reported = time.perf_counter(), 0, 0, 0, 0
+        for start, stop in zip(bounds[:-1], bounds[1:]):
+            episode = None if cache is None else episode_digest(ds.images[start:stop])
+            features = None if cache is None else cache.load(digest, episode, int(stop - start))
+            if features is None:
+                parts = []
+                for a in range(start, stop, CACHE_BATCH):
+                    b = min(stop, a + CACHE_BATCH)
+                    images = np.stack([prepare_image(ds.images[j], key.shape[1:]) for j in range(a, b)])
+                    parts.append(encoder.image_features(key.name, torch.from_numpy(images).to(device), transform).cpu())
+                features = torch.cat(parts)
+                computed += int(stop - start)
+                if cache is not None and features.dtype == torch.float32:
+                    cache.store(digest, episode, features)
+            else:
+                reused += int(stop - start)
+            chunks.append(features)
+            done = int(stop)
+            if log is not None and done - reported >= CACHE_PROGRESS_FRAMES and done < len(ds):
+                reported = done
+                rate = computed / max(time.perf_counter() - t0, 1e-9)
+                left = "" if not computed else f", {(len(ds) - done) / rate / 60:.1f} min left at most"
+                log(f"caching {key.name} features: {done}/{len(ds)} frames ({reused} from the feature cache), "
+                    f"{rate:.0f} frames/s computed{left}")  # fmt: skip
+        out[key.name] = torch.cat(chunks).to(device)
         if log is not None:
-            log(f"cached {key.name} features of {len(ds)} frames: {tuple(out[key.name].shape)}")
+            source = "" if cache is None else f"; {reused} frames read from {cache.root}, {computed} computed"
+            log(f"cached {key.name} features of {len(ds)} frames: {tuple(out[key.name].shape)}{source}")
     return out
 
 

@@ -47,6 +47,7 @@ from core.errors import ConfigError
 from policies.umi_diffusion.augment import ImageTransform
 from policies.umi_diffusion.checkpoint_writer import write_umi_checkpoint
 from policies.umi_diffusion.dataset import make_sample, open_datasets, sample_batch
+from policies.umi_diffusion.feature_cache import FeatureCache
 from policies.umi_diffusion.fixtures import SIZES, fixture_cfg
 from policies.umi_diffusion.interpolation import resolve_config
 from policies.umi_diffusion.loader import load_model
@@ -214,6 +215,7 @@ def train_policy(
     use_commands: bool = True,
     encoder_from: str | os.PathLike | None = None,
     init_from: str | os.PathLike | None = None,
+    feature_cache: str | os.PathLike | None = None,
     log_every: int = 50,
     log: Callable[[str], None] | None = print,
 ) -> TrainResult:
@@ -239,7 +241,9 @@ def train_policy(
     ``slim`` one will do) fine-tunes that policy: its whole network, normaliser and encoder's
     feature statistics included, is the starting point; the encoder stays frozen and the U-Net
     trains on its cached features (e.g. one more DAgger round without the earlier rounds' data).
-    ``steps = 0`` with ``encoder_pretrain_steps`` is the encoder-only mode: the checkpoint holds
+    ``feature_cache`` (a directory, :mod:`.feature_cache`) keeps the frozen encoder's features
+    of every episode on disk and reads back those an earlier training with the same encoder
+    computed. ``steps = 0`` with ``encoder_pretrain_steps`` is the encoder-only mode: the checkpoint holds
     the pre-trained encoder and an untrained U-Net, to be probed or to seed ``encoder_from``."""
     if steps < 0:
         raise ConfigError(f"steps must be >= 0, got {steps}")
@@ -257,6 +261,9 @@ def train_policy(
     if init_from is not None and (encoder_from is not None or encoder_pretrain_steps):
         raise ConfigError("init_from starts from a whole policy, its encoder included: leave encoder_from and "
                           "encoder_pretrain_steps out")  # fmt: skip
+    if feature_cache is not None and not (steps and (encoder_pretrain_steps or encoder_from or init_from)):
+        raise ConfigError("feature_cache keeps a frozen encoder's features: use it with steps > 0 and one of "
+                          "encoder_from, init_from or encoder_pretrain_steps (end-to-end training caches nothing)")
     if init_from is not None and not steps:
         raise ConfigError("init_from fine-tunes the U-Net: give steps > 0")
     objects = parse_objects(encoder_pretrain_objects)
@@ -321,7 +328,8 @@ def train_policy(
                              objects=objects)  # fmt: skip
         model.obs_encoder.requires_grad_(False)
         if steps:  # (encoder-only mode: no U-Net training, nothing to cache)
-            features = cached_features(model, ds, dev, log=log)
+            cache = None if feature_cache is None else FeatureCache(feature_cache)
+            features = cached_features(model, ds, dev, log=log, cache=cache)
             if init_from is None:  # (a fine-tuned U-Net keeps the statistics it was trained with)
                 features = standardise_features(model, features)
             cached = CachedSamples(model, ds, features, log=log)

@@ -58,6 +58,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="fine-tune this checkpoint's policy (same --size, horizons and prediction type; a --slim one "
                              "will do): its normaliser and frozen encoder are kept, its U-Net trains on (e.g. a DAgger "
                              "round's data with fresh demonstrations); a lower --lr suits it")
+    parser.add_argument("--feature-cache", type=Path,
+                        help="keep the frozen encoder's features of every episode in this directory and reuse them in "
+                             "later trainings with the same encoder (with --encoder-from, --init-from or "
+                             "--encoder-pretrain-steps; about 0.5 KB per frame)")
     parser.add_argument("--no-commands", dest="use_commands", action="store_false",
                         help="build the actions from the measured poses (UMI) even where the datasets have the expert's "
                              "commanded poses")
@@ -90,7 +94,8 @@ def run(args: argparse.Namespace) -> int:
                           encoder_pretrain_views=args.encoder_pretrain_views,
                           image_obs_horizon=args.image_obs_horizon, low_dim_obs_horizon=args.low_dim_obs_horizon,
                           low_dim_noise=args.low_dim_noise, use_commands=args.use_commands,
-                          encoder_from=args.encoder_from, init_from=args.init_from)  # fmt: skip
+                          encoder_from=args.encoder_from, init_from=args.init_from,
+                          feature_cache=args.feature_cache)  # fmt: skip
     loss = f"final loss {result.losses[-1]:.4f}" if result.losses else "the encoder only (--steps 0)"
     print(f"wrote {result.checkpoint} after {result.steps} steps in {result.seconds:.1f} s; {loss}")
     return 0
