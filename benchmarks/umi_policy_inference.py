@@ -18,7 +18,9 @@ network also ONNX Runtime with one graph per U-Net step and the loop in Python
 clock starts.
 Prints the median and 99th percentile of each, each runtime's speed-up over eager, the ratios
 ``umi / compact`` and ``umi / small`` measured in the same run, and whether the shipped
-checkpoint meets the 50 ms target with the default runtime. ``--device cuda`` times the same
+checkpoint meets the 50 ms target with the default runtime; then the shipped network drawing
+``--consensus-samples`` K chunks per prediction (the policy's ``consensus_samples``, the medoid
+picked), with its ratio to one sample. ``--device cuda`` times the same
 networks on a GPU (threads do not apply there; no ONNX Runtime).
 
     python benchmarks/umi_policy_inference.py [--runs-compact 200] [--runs-small 200] [--runs-tiny 200]
@@ -36,6 +38,7 @@ import torch
 
 from policies.umi_diffusion.augment import ImageTransform
 from policies.umi_diffusion.compiled import CompiledDenoiser
+from policies.umi_diffusion.consensus import medoid_index
 from policies.umi_diffusion.fixtures import fixture_spec
 from policies.umi_diffusion.loader import load_model
 from policies.umi_diffusion.model import UmiDiffusionModel, parameter_count
@@ -62,10 +65,12 @@ def time_predictions(size: str, runs: int, device: str, runtime: str) -> tuple[n
     return time_model(model, runs, device, runtime)
 
 
-def time_model(model: UmiDiffusionModel, runs: int, device: str, runtime: str) -> tuple[np.ndarray, int]:
+def time_model(model: UmiDiffusionModel, runs: int, device: str, runtime: str,
+               samples: int = 1) -> tuple[np.ndarray, int]:  # fmt: skip
     """Per-prediction wall times [s] of ``model`` on random observations with the U-Net run by
-    ``runtime`` (its graph is made before the clock starts), and its parameter count."""
-    model.compile_denoiser(runtime.removesuffix(STEPWISE))
+    ``runtime`` (its graph is made before the clock starts), ``samples`` chunks per prediction
+    (``consensus_samples``; the medoid's choice included), and its parameter count."""
+    model.compile_denoiser(runtime.removesuffix(STEPWISE), batch_size=samples)
     if model.denoiser_runtime != runtime.removesuffix(STEPWISE):
         raise RuntimeError(f"{runtime} could not compile the U-Net (see the warning above)")
     if runtime.endswith(STEPWISE):  # one graph per U-Net step, the loop in Python (the base class's sample)
@@ -78,7 +83,9 @@ def time_model(model: UmiDiffusionModel, runs: int, device: str, runtime: str) -
         if device.startswith("cuda"):
             torch.cuda.synchronize()
         t0 = time.perf_counter()
-        model.predict_action(obs, gen)
+        chunks = model.predict_action(obs, gen, samples_per_observation=samples)
+        if samples > 1:
+            medoid_index(model.normalizer.field("action").normalize(chunks))
         if device.startswith("cuda"):
             torch.cuda.synchronize()
         if i >= WARMUP_RUNS:
@@ -94,6 +101,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs-umi", type=int, default=12)
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--checkpoint", default=SHIPPED, help="also time this checkpoint's own network ('' to skip)")
+    parser.add_argument("--consensus-samples", type=int, nargs="*", default=[8],
+                        help="also time the checkpoint's network drawing this many samples per prediction and "
+                             "picking their medoid (the policy's consensus_samples), default runtime")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     results = {}
@@ -117,6 +127,12 @@ def main(argv: list[str] | None = None) -> int:
         if (name, "onnxruntime" + STEPWISE) in results:
             gain = np.median(results[name, "onnxruntime" + STEPWISE]) / np.median(results[name, "onnxruntime"])
             print(f"{name:7s} onnxruntime, the whole loop in one graph / one graph per step: {gain:.2f}x faster (median)")
+    if args.checkpoint:
+        for k in args.consensus_samples:
+            t, _ = time_model(load_model(args.checkpoint, args.device)[0], args.runs_compact, args.device, default, k)
+            ratio = np.median(t) / np.median(results["shipped", default])
+            print(f"shipped {default} consensus_samples={k}: median {1e3 * np.median(t):.2f} ms  "
+                  f"p99 {1e3 * np.percentile(t, 99):.2f} ms  ({ratio:.2f}x one sample, median)")
     for runtime in runtimes:
         for base in ("compact", "small"):
             ratio = np.median(results["umi", runtime]) / np.median(results[base, runtime])

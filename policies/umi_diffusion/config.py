@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 #: how the policy runs the U-Net's DDIM steps (compiled.py); ``auto``: ONNX Runtime for float32
 #: weights on a CPU, TorchScript otherwise
@@ -31,6 +31,14 @@ class UmiDiffusionOptions(BaseModel):
         description="DDIM's starting sample: 'fresh' = new Gaussian noise at every prediction (UMI); 'episode' = one "
         "Gaussian draw per episode, reused by every prediction, so the sampler is a fixed function of the "
         "observations within an episode; 'zero' = the all-zero sample (the centre of the noise distribution)",
+    )
+    consensus_samples: int = Field(
+        1,
+        ge=1,
+        le=64,
+        description="diffusion samples drawn per prediction (one batch, the observation encoded once); with more "
+        "than 1 the policy runs their medoid, the sample closest to all the others (consensus.py). 1: UMI's single "
+        "sample. Needs initial_noise = 'fresh' (otherwise the samples are all the same)",
     )
     latency_s: float = Field(
         0.0, ge=0, description="policy-to-robot action latency [s]: every step is scheduled this much earlier"
@@ -68,3 +76,10 @@ class UmiDiffusionOptions(BaseModel):
         "of the shipped checkpoint 3.7x as fast as eager PyTorch on one CPU thread), 'torchscript' (1.9x), 'eager'; "
         "'auto': onnxruntime on a CPU, torchscript on a GPU. The same samples to float round-off",
     )
+
+    @model_validator(mode="after")
+    def _consensus_needs_fresh_noise(self) -> UmiDiffusionOptions:
+        if self.consensus_samples > 1 and self.initial_noise != "fresh":
+            raise ValueError(f"consensus_samples = {self.consensus_samples} needs initial_noise = 'fresh': with "
+                             f"{self.initial_noise!r} every sample starts from the same noise, so all are the same")  # fmt: skip
+        return self

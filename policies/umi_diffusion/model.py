@@ -158,15 +158,21 @@ class UmiDiffusionModel(nn.Module):
     @torch.no_grad()
     def predict_action(
         self, obs: dict[str, torch.Tensor], generator: torch.Generator | None = None,
-        initial_sample: torch.Tensor | None = None,
+        initial_sample: torch.Tensor | None = None, samples_per_observation: int = 1,
     ) -> torch.Tensor:
-        """Unnormalised actions ``(B, action_horizon, action_dim)`` for observations ``{key: (B, T, ...)}``.
+        """Unnormalised actions ``(B * K, action_horizon, action_dim)`` for observations ``{key: (B, T, ...)}``,
+        ``K = samples_per_observation`` chunks per observation (rows ``b * K`` to ``b * K + K - 1``
+        are observation ``b``'s; each observation is encoded once).
 
-        DDIM starts from ``initial_sample`` (normalised action units, ``(B, action_horizon,
+        DDIM starts from ``initial_sample`` (normalised action units, ``(B * K, action_horizon,
         action_dim)`` or one ``(action_horizon, action_dim)`` sample for the whole batch) when
         given, else from Gaussian noise drawn with ``generator``."""
-        b = self.check_observations(obs)
+        if samples_per_observation < 1:
+            raise ConfigError(f"samples_per_observation must be >= 1, got {samples_per_observation}")
+        b = self.check_observations(obs) * samples_per_observation
         cond = self.encode(obs)
+        if samples_per_observation > 1:
+            cond = cond.repeat_interleave(samples_per_observation, dim=0)
         shape = (b, self.spec.action_horizon, self.spec.action_dim)
         if initial_sample is None:
             # the noise is drawn on the CPU (the generator's device), so a seed gives the same

@@ -1,10 +1,11 @@
 """``umi_diffusion``: a UMI diffusion-policy checkpoint as a :class:`TrajectoryPolicy`.
 
 Each ``predict(obs)`` adds ``obs`` to the policy's own observation history, assembles the UMI
-inputs at ``obs.t`` (:mod:`.observation`), samples an action chunk with DDIM (:mod:`.model`)
-and returns it as a task-frame trajectory (:mod:`.action`): step ``k`` at
-``obs.t + k * dt - latency``, relative poses composed onto ``obs.T_task_tcp`` (UMI) or, with
-``anchor = "planned"``, onto the policy's previous plan at ``obs.t``.
+inputs at ``obs.t`` (:mod:`.observation`), samples an action chunk with DDIM (:mod:`.model`;
+with ``consensus_samples`` K, K chunks and their medoid, :mod:`.consensus`) and returns it as
+a task-frame trajectory (:mod:`.action`): step ``k`` at ``obs.t + k * dt - latency``, relative
+poses composed onto ``obs.T_task_tcp`` (UMI) or, with ``anchor = "planned"``, onto the
+policy's previous plan at ``obs.t``.
 
 Why the planned anchor: the actions are the demonstration's *measured* future poses relative to
 the current one. A controller that lags its target by ``e`` when a new chunk arrives restarts
@@ -36,6 +37,7 @@ from core.values import Observation
 from policies.umi_diffusion.action import decode_actions
 from policies.umi_diffusion.augment import ImageTransform
 from policies.umi_diffusion.config import UmiDiffusionOptions
+from policies.umi_diffusion.consensus import medoid_index
 from policies.umi_diffusion.loader import load_model
 from policies.umi_diffusion.observation import ObservationHistory, assemble_observation
 
@@ -60,7 +62,7 @@ class UmiDiffusionPolicy(TrajectoryPolicy):
         self.model, self.spec = load_model(options.checkpoint, self.device, options.weights)
         self.model.obs_encoder.transform = ImageTransform(self.spec.augment, options.augmentation, self.transform_generator)
         self.model.set_num_inference_steps(options.num_inference_steps)
-        self.model.compile_denoiser(options.denoiser_runtime)
+        self.model.compile_denoiser(options.denoiser_runtime, batch_size=options.consensus_samples)
         self.rate_hz = options.rate_hz
         #: the widest gripper opening in the training actions [m] (the normaliser's statistics)
         stats = self.model.normalizer.field("action").input_stats
@@ -126,7 +128,10 @@ class UmiDiffusionPolicy(TrajectoryPolicy):
             self.spec, self.history, obs.t, self._T_task_start, self.options.camera, self._dt_overrides
         )
         batch = {k: torch.from_numpy(v)[None].to(self.device) for k, v in inputs.items()}
-        actions = self.model.predict_action(batch, self._generator, self._initial_sample)[0].cpu().double().numpy()
+        samples = self.model.predict_action(batch, self._generator, self._initial_sample, self.options.consensus_samples)
+        if len(samples) > 1:
+            samples = samples[medoid_index(self.model.normalizer.field("action").normalize(samples))][None]
+        actions = samples[0].cpu().double().numpy()
         self._plan = decode_actions(actions, self.anchor_pose(obs), obs.t, self.action_dt, self.options.latency_s,
                                     self.options.gripper_width_offset_m, self.open_width)  # fmt: skip
         return self._plan
