@@ -206,7 +206,9 @@ class ConditionalUnet1D(nn.Module):
         ``(B, G)``, side by side: ``(B, sum of film_width)``. They depend on the timestep and the
         condition, not on the sample: a sampler computes all its steps' in one batch, and each
         step then runs only :meth:`denoise_with_film` (about 10 % fewer operations a step)."""
-        cond = torch.cat([self.diffusion_step_encoder(timesteps), global_cond], dim=-1)
+        # the sinusoid is float32 (as UMI's); the step encoder's layers run in the weights' dtype
+        embedding = self.diffusion_step_encoder[0](timesteps).to(global_cond.dtype)
+        cond = torch.cat([self.diffusion_step_encoder[1:](embedding), global_cond], dim=-1)
         return torch.cat([block.cond_encoder(cond) for block in self.residual_blocks()], dim=-1)
 
     def denoise_with_film(self, sample: torch.Tensor, film: torch.Tensor) -> torch.Tensor:

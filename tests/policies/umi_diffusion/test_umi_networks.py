@@ -139,6 +139,24 @@ def test_unet_film_uses_the_condition_and_keeps_shapes():
     torch.testing.assert_close(a, c)
 
 
+def test_a_float64_policy_samples_eagerly_like_its_float32_self():
+    """The step embedding follows the weights' dtype: a double-precision copy runs (it used to
+    fail on a float32 embedding) and gives the float32 samples to float32 round-off."""
+    torch.manual_seed(0)
+    spec = fixture_spec("tiny")
+    single = UmiDiffusionModel(spec).eval()
+    double = UmiDiffusionModel(spec).eval()
+    double.load_state_dict(single.state_dict())
+    double = double.double()
+    gen = torch.Generator().manual_seed(1)
+    obs = {k.name: torch.rand(1, k.horizon, *k.shape, generator=gen) for k in spec.obs}
+    start = torch.randn(spec.action_horizon, spec.action_dim, generator=gen)
+    a = single.predict_action(obs, initial_sample=start)
+    b = double.predict_action({k: v.double() for k, v in obs.items()}, initial_sample=start.double())
+    assert a.dtype == torch.float32 and b.dtype == torch.float64
+    torch.testing.assert_close(b.float(), a, atol=1e-4, rtol=1e-4)
+
+
 def test_global_condition_is_cls_per_frame_then_sorted_low_dim_time_major():
     spec = fixture_spec()
     torch.manual_seed(0)
