@@ -128,7 +128,8 @@ class UmiDiffusionPolicy(TrajectoryPolicy):
             self.spec, self.history, obs.t, self._T_task_start, self.options.camera, self._dt_overrides
         )
         batch = {k: torch.from_numpy(v)[None].to(self.device) for k, v in inputs.items()}
-        samples = self.model.predict_action(batch, self._generator, self._initial_sample, self.options.consensus_samples)
+        samples = self.model.predict_action(batch, self._generator, self._initial_sample,
+                                            samples_per_observation=self.options.consensus_samples)  # fmt: skip
         if len(samples) > 1:
             samples = samples[medoid_index(self.model.normalizer.field("action").normalize(samples))][None]
         actions = samples[0].cpu().double().numpy()

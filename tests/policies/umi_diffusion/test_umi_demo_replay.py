@@ -66,7 +66,8 @@ def _replay(ds, inputs=None, episode_length_s=None, **options):
         now["t"] = obs.t
         return predict(obs)
 
-    def demonstrated_chunk(batch, generator=None, initial_sample=None):
+    def demonstrated_chunk(batch, generator=None, initial_sample=None, samples_per_observation=1):
+        assert samples_per_observation == 1, "the replay stands in for one sample per prediction"
         i = min(int(round(now["t"] * 59.94)), last)
         if inputs is not None:
             inputs.append((i, {k: v[0].numpy().copy() for k, v in batch.items()}, policy.spec))
