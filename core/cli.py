@@ -193,7 +193,17 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def line_buffer(stream) -> None:
+    """Flush ``stream`` at every line (a text stream that can be reconfigured; others are left
+    as they are): progress lines of long commands then reach a log file or a pipe as they are
+    printed, not when a block fills or the command ends."""
+    reconfigure = getattr(stream, "reconfigure", None)
+    if reconfigure is not None and not getattr(stream, "line_buffering", True):
+        reconfigure(line_buffering=True)
+
+
 def main(argv: list[str] | None = None) -> int:
+    line_buffer(sys.stdout)
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser(argv)
     args = parser.parse_args(argv)

@@ -63,3 +63,22 @@ def test_run_records_a_video(tmp_path):
     assert frames == pytest.approx(2.0 * 30, abs=2)
     ok, frame = cap.read()
     assert ok and frame.std() > 5.0  # a rendered scene, not a blank frame
+
+
+def test_output_to_a_file_or_pipe_is_flushed_at_every_line():
+    """Progress lines of long commands (training, collection) reach a redirected log as printed."""
+    import io
+
+    from core.cli import line_buffer
+
+    raw = io.BytesIO()
+    stream = io.TextIOWrapper(raw, encoding="utf-8", line_buffering=False)
+    stream.write("before\n")
+    assert raw.getvalue() == b"", "block-buffered: nothing reaches the file yet"
+    line_buffer(stream)
+    stream.write("step 1\n")
+    assert raw.getvalue() == b"before\nstep 1\n"
+    captured = io.StringIO()  # a stream that cannot be reconfigured is left as it is
+    line_buffer(captured)
+    captured.write("x\n")
+    assert captured.getvalue() == "x\n"
