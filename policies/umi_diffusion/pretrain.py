@@ -55,6 +55,7 @@ from policies.umi_diffusion.dataset import UmiDataset, history_frames, make_samp
 from policies.umi_diffusion.feature_cache import FeatureCache, encoder_digest, episode_digest
 from policies.umi_diffusion.model import UmiDiffusionModel
 from policies.umi_diffusion.observation import prepare_image
+from policies.umi_diffusion.spec import ObsKey
 
 #: a width below this fraction of the way from the episode's widest to its narrowest opening is "closed"
 CLOSED_FRACTION = 0.5
@@ -288,6 +289,16 @@ def pretrain_encoder_on_views(
                      augmentation=augmentation, what="views")  # fmt: skip
 
 
+def _encode_frames(model: UmiDiffusionModel, key: ObsKey, frames: np.ndarray, transform: ImageTransform,
+                   device: torch.device) -> torch.Tensor:  # fmt: skip
+    """``(n, D)`` CPU features of ``frames`` ``(n, H, W, 3)`` uint8 of stream ``key``, in batches of :data:`CACHE_BATCH`."""
+    parts = []
+    for a in range(0, len(frames), CACHE_BATCH):
+        images = np.stack([prepare_image(f, key.shape[1:]) for f in frames[a : a + CACHE_BATCH]])
+        parts.append(model.obs_encoder.image_features(key.name, torch.from_numpy(images).to(device), transform).cpu())
+    return torch.cat(parts)
+
+
 @torch.no_grad()
 def cached_features(model: UmiDiffusionModel, ds: UmiDataset, device: torch.device,
                     log: Callable[[str], None] | None = print,
@@ -304,17 +315,12 @@ def cached_features(model: UmiDiffusionModel, ds: UmiDataset, device: torch.devi
     for key in model.spec.rgb_keys:
         digest = None if cache is None else encoder_digest(encoder.key_model_map[key.name], settings, key.shape)
         chunks: list[torch.Tensor] = []
-        t0, done, computed, reused, reported = time.perf_counter(), 0, 0, 0, 0
+        t0, computed, reused, reported = time.perf_counter(), 0, 0, 0
         for start, stop in zip(bounds[:-1], bounds[1:]):
             episode = None if cache is None else episode_digest(ds.images[start:stop])
             features = None if cache is None else cache.load(digest, episode, int(stop - start))
             if features is None:
-                parts = []
-                for a in range(start, stop, CACHE_BATCH):
-                    b = min(stop, a + CACHE_BATCH)
-                    images = np.stack([prepare_image(ds.images[j], key.shape[1:]) for j in range(a, b)])
-                    parts.append(encoder.image_features(key.name, torch.from_numpy(images).to(device), transform).cpu())
-                features = torch.cat(parts)
+                features = _encode_frames(model, key, ds.images[start:stop], transform, device)
                 computed += int(stop - start)
                 if cache is not None and features.dtype == torch.float32:
                     cache.store(digest, episode, features)
