@@ -209,9 +209,13 @@ class UmiDataset:
     def __len__(self) -> int:
         return int(self.episode_ends[-1]) if len(self.episode_ends) else 0
 
+    def episode_starts(self) -> np.ndarray:
+        """``(E,)`` first frame of each episode (``episode_ends`` are one past the last)."""
+        return np.concatenate([[0], self.episode_ends[:-1]]).astype(np.int64)
+
     def episode_bounds(self) -> np.ndarray:
         """``(N, 2)`` ``[start, end)`` of the episode each frame belongs to."""
-        starts = np.concatenate([[0], self.episode_ends[:-1]])
+        starts = self.episode_starts()
         idx = np.searchsorted(self.episode_ends, np.arange(len(self)), side="right")
         return np.stack([starts[idx], self.episode_ends[idx]], axis=-1)
 

@@ -82,7 +82,7 @@ class FeatureCache:
     def path(self, encoder: str, episode: str) -> Path:
         return self.root / encoder / f"{episode}.npy"
 
-    def load(self, encoder: str, episode: str, frames: int, dim: int | None = None) -> torch.Tensor | None:
+    def load(self, encoder: str, episode: str, frames: int) -> torch.Tensor | None:
         """The ``(frames, D)`` features stored for this encoder and episode, or None (not
         stored, or a stored file that is unreadable or of another shape: reported, to be replaced)."""
         path = self.path(encoder, episode)
@@ -95,10 +95,9 @@ class FeatureCache:
             log.warning("feature cache file %s is unreadable (%s); computing it again", path, exc)
             self.misses += 1
             return None
-        if (array.dtype != np.float32 or array.ndim != 2 or array.shape[0] != frames
-                or (dim is not None and array.shape[1] != dim) or not np.isfinite(array).all()):  # fmt: skip
-            log.warning("feature cache file %s holds %s %s, expected (%d, %s) finite float32; computing it again",
-                        path, array.dtype, array.shape, frames, "D" if dim is None else dim)  # fmt: skip
+        if array.dtype != np.float32 or array.ndim != 2 or array.shape[0] != frames or not np.isfinite(array).all():
+            log.warning("feature cache file %s holds %s %s, expected (%d, D) finite float32; computing it again",
+                        path, array.dtype, array.shape, frames)  # fmt: skip
             self.misses += 1
             return None
         self.hits += 1

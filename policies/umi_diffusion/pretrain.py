@@ -310,13 +310,12 @@ def cached_features(model: UmiDiffusionModel, ds: UmiDataset, device: torch.devi
     encoder = model.obs_encoder
     transform = ImageTransform(model.spec.augment, "deterministic")
     settings = {**model.spec.augment.to_dict(), "mode": transform.mode}
-    bounds = np.concatenate([[0], ds.episode_ends]).astype(np.int64)
     out = {}
     for key in model.spec.rgb_keys:
         digest = None if cache is None else encoder_digest(encoder.key_model_map[key.name], settings, key.shape)
         chunks: list[torch.Tensor] = []
         t0, computed, reused, reported = time.perf_counter(), 0, 0, 0
-        for start, stop in zip(bounds[:-1], bounds[1:]):
+        for start, stop in zip(ds.episode_starts(), ds.episode_ends):
             episode = None if cache is None else episode_digest(ds.images[start:stop])
             features = None if cache is None else cache.load(digest, episode, int(stop - start))
             if features is None:

@@ -75,7 +75,7 @@ def reference_phases(ds: UmiDataset) -> ReferencePhases:
     if len(poses) < 2:
         raise ConfigError(f"a reference dataset needs the poses of at least two objects (it has: {', '.join(poses) or 'none'}); "
                           "collect it with `mobilize collect` on a task that reports them")  # fmt: skip
-    starts = np.concatenate([[0], ds.episode_ends[:-1]])
+    starts = ds.episode_starts()
     last = ds.episode_ends - 1
     travel = {name: float(np.median(np.linalg.norm(T[last, :3, 3] - T[starts, :3, 3], axis=-1))) for name, T in poses.items()}
     manipulated = max(travel, key=travel.get)
