@@ -1,4 +1,5 @@
-"""Command-line verbs of the ``umi_diffusion`` plugin: ``policy convert IN OUT``, ``policy info PATH``.
+"""Command-line verbs of the ``umi_diffusion`` plugin: ``policy convert IN OUT``, ``policy slim IN OUT``,
+``policy info PATH``.
 
 The ``mobilize`` CLI calls :func:`add_subcommands` with the sub-parsers of its ``policy``
 command; each verb sets ``func`` (``args -> exit status``).
@@ -10,13 +11,19 @@ import argparse
 import json
 from pathlib import Path
 
-from policies.umi_diffusion.convert import convert, info
+from policies.umi_diffusion.convert import convert, info, slim
 
 
 def _convert(args: argparse.Namespace) -> int:
     out = convert(args.input, args.output, weights=args.weights)
     print(json.dumps(info(out)["summary"], indent=1))
     print(f"wrote {out}")
+    return 0
+
+
+def _slim(args: argparse.Namespace) -> int:
+    out = slim(args.input, args.output)
+    print(f"wrote {out}: {out.stat().st_size / 1e6:.1f} MB, from {args.input.stat().st_size / 1e6:.1f} MB")
     return 0
 
 
@@ -28,7 +35,7 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def add_subcommands(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``convert`` and ``info`` to ``subparsers`` (those of ``mobilize policy``)."""
+    """Add ``convert``, ``slim`` and ``info`` to ``subparsers`` (those of ``mobilize policy``)."""
     p = subparsers.add_parser(
         "convert",
         help="convert a UMI .ckpt into safetensors + spec.json (loads faster, no pickle)",
@@ -39,6 +46,15 @@ def add_subcommands(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--weights", choices=("auto", "model", "ema_model"), default="auto",
                    help="state dict to export (auto: ema_model when cfg.training.use_ema)")  # fmt: skip
     p.set_defaults(func=_convert)
+    p = subparsers.add_parser(
+        "slim",
+        help="keep only the weights a UMI .ckpt's policy runs, as float16 (what train-policy --slim writes)",
+        description="Write OUT.ckpt: IN.ckpt's EMA weights (the model's, without EMA) with parameters as float16, "
+                    "a quarter of the size; the config and pickles entries are kept as they are.",
+    )  # fmt: skip
+    p.add_argument("input", type=Path, metavar="IN", help="UMI .ckpt file")
+    p.add_argument("output", type=Path, metavar="OUT", help="output .ckpt file")
+    p.set_defaults(func=_slim)
     p = subparsers.add_parser("info", help="describe a UMI .ckpt or a converted policy directory")
     p.add_argument("path", type=Path, metavar="PATH")
     p.add_argument("--full", action="store_true", help="print the whole spec")

@@ -10,6 +10,10 @@
   normaliser fields), a tensor index and where it came from.
 
 ``info(path)`` returns that description for a ``.ckpt`` file or a converted directory.
+
+``slim(ckpt, out_ckpt)`` writes the UMI checkpoint a ``train-policy --slim`` run would have
+written: only the state dict the policy runs, its parameters as float16 (a quarter of the
+size), the config and the ``pickles`` entries as they were.
 """
 
 from __future__ import annotations
@@ -21,7 +25,8 @@ from pathlib import Path
 import torch
 
 from core.errors import CheckpointError
-from policies.umi_diffusion.checkpoint import read_checkpoint
+from policies.umi_diffusion.checkpoint import load_torch_zip, read_checkpoint
+from policies.umi_diffusion.checkpoint_writer import write_umi_checkpoint
 from policies.umi_diffusion.loader import CONVERTED_FORMAT, SPEC_FILE, WEIGHTS_FILE, load_weights
 from policies.umi_diffusion.model import UmiDiffusionModel
 from policies.umi_diffusion.spec import PolicySpec
@@ -70,6 +75,37 @@ def convert(in_ckpt: str | os.PathLike, out_dir: str | os.PathLike, weights: str
     }
     (out_dir / SPEC_FILE).write_text(json.dumps(doc, indent=1) + "\n")
     return out_dir
+
+
+def slim_weights(module: torch.nn.Module) -> dict[str, torch.Tensor]:
+    """``module``'s state dict with its parameters as float16 and its buffers (normaliser
+    statistics, the encoder's feature statistics) kept as they are."""
+    params = {name for name, _ in module.named_parameters()}
+    return {k: (v.half() if k in params and v.is_floating_point() else v) for k, v in module.state_dict().items()}
+
+
+def slim(in_ckpt: str | os.PathLike, out_ckpt: str | os.PathLike) -> Path:
+    """Write ``out_ckpt``: ``in_ckpt`` with only the weights its policy runs (``ema_model`` when
+    ``cfg.training.use_ema``), parameters as float16; returns ``out_ckpt``.
+
+    The weights are loaded into the model first (``strict=True``), so a broken file is refused
+    before anything is written. ``pickles`` are copied as bytes, never unpickled. Slimming a
+    slim checkpoint gives the same weights again.
+    """
+    from omegaconf import OmegaConf
+
+    in_ckpt, out_ckpt = Path(in_ckpt), Path(out_ckpt)
+    if out_ckpt.resolve() == in_ckpt.resolve():
+        raise CheckpointError(f"{out_ckpt} is the input checkpoint; give another output path")
+    ckpt = read_checkpoint(in_ckpt)
+    spec = PolicySpec.from_checkpoint(ckpt)
+    with torch.device("meta"):
+        model = UmiDiffusionModel(spec)
+    load_weights(model, ckpt.state_dicts[spec.weights], str(in_ckpt), assign=True)
+    pickles = load_torch_zip(in_ckpt).get("pickles", {})
+    if not isinstance(pickles, dict) or not all(isinstance(v, bytes) for v in pickles.values()):
+        raise CheckpointError(f"{in_ckpt}: 'pickles' must map names to bytes, as UMI writes them")
+    return write_umi_checkpoint(out_ckpt, OmegaConf.create(ckpt.cfg_raw), {spec.weights: slim_weights(model)}, pickles)
 
 
 def info(path: str | os.PathLike) -> dict:

@@ -46,6 +46,7 @@ from omegaconf import OmegaConf
 from core.errors import ConfigError
 from policies.umi_diffusion.augment import ImageTransform
 from policies.umi_diffusion.checkpoint_writer import write_umi_checkpoint
+from policies.umi_diffusion.convert import slim_weights
 from policies.umi_diffusion.dataset import make_sample, open_datasets, sample_batch
 from policies.umi_diffusion.feature_cache import FeatureCache
 from policies.umi_diffusion.fixtures import SIZES, fixture_cfg
@@ -143,13 +144,6 @@ def ema_update(ema: torch.nn.Module, model: torch.nn.Module, step: int) -> float
         else:
             p_ema.copy_(p.detach())
     return decay
-
-
-def slim_weights(module: torch.nn.Module) -> dict[str, torch.Tensor]:
-    """``module``'s state dict with its parameters as float16 and its buffers (normaliser
-    statistics, the encoder's feature statistics) kept as they are."""
-    params = {name for name, _ in module.named_parameters()}
-    return {k: (v.half() if k in params and v.is_floating_point() else v) for k, v in module.state_dict().items()}
 
 
 def _save(out, cfg, model: UmiDiffusionModel, ema: UmiDiffusionModel, step: int, slim: bool = False) -> None:

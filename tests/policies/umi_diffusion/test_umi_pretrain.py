@@ -9,10 +9,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from core import geometry as geo
-from core.errors import ConfigError
+from core.cli import main as cli_main
+from core.errors import CheckpointError, ConfigError
 from policies.umi_diffusion.augment import ImageTransform
-from policies.umi_diffusion.checkpoint import read_checkpoint
+from policies.umi_diffusion.checkpoint import load_torch_zip, read_checkpoint
 from policies.umi_diffusion.config import UmiDiffusionOptions
+from policies.umi_diffusion.convert import slim
 from policies.umi_diffusion.dataset import UmiDataset, concatenate, make_sample, open_dataset, write_episodes
 from policies.umi_diffusion.fixtures import fixture_spec
 from policies.umi_diffusion.model import UmiDiffusionModel
@@ -353,3 +355,36 @@ def test_init_from_names_what_does_not_fit(dataset, tmp_path):
     with pytest.raises(ConfigError, match="steps > 0"):
         train_policy(path, out, steps=0, size="small", init_from=base, log=None)
     assert not out.exists()
+
+
+def test_policy_slim_writes_what_a_slim_training_writes(dataset, tmp_path, capsys):
+    """``mobilize policy slim`` on a full checkpoint gives the weights, config and pickles of the
+    same training run with ``slim=True``, bit for bit; slimming again changes nothing."""
+    path, _ = dataset
+    full, trained_slim = tmp_path / "full.ckpt", tmp_path / "trained_slim.ckpt"
+    for out, is_slim in ((full, False), (trained_slim, True)):
+        train_policy(path, out, steps=3, batch_size=8, size="small", encoder_pretrain_steps=2,
+                     encoder_pretrain_batch_size=4, log=None, slim=is_slim)  # fmt: skip
+    made, again = tmp_path / "made.ckpt", tmp_path / "again.ckpt"
+    assert cli_main(["policy", "slim", str(full), str(made)]) == 0
+    assert capsys.readouterr().out.startswith(f"wrote {made}: ")
+    slim(made, again)
+    expected = read_checkpoint(trained_slim)
+    for out in (made, again):
+        got = read_checkpoint(out)
+        assert got.cfg_raw == expected.cfg_raw
+        assert got.pickle_keys == expected.pickle_keys == ["epoch", "global_step"]
+        assert list(got.state_dicts) == ["ema_model"]
+        sd, want = got.state_dicts["ema_model"], expected.state_dicts["ema_model"]
+        assert list(sd) == list(want)
+        for k in want:
+            assert sd[k].dtype == want[k].dtype and torch.equal(sd[k], want[k]), k
+    assert load_torch_zip(made)["pickles"] == load_torch_zip(trained_slim)["pickles"]
+    assert made.stat().st_size < 0.3 * full.stat().st_size
+    with pytest.raises(CheckpointError, match="is the input checkpoint"):
+        slim(made, made)
+    broken = tmp_path / "broken.ckpt"
+    broken.write_bytes(full.read_bytes()[: full.stat().st_size // 2])
+    with pytest.raises(CheckpointError):
+        slim(broken, tmp_path / "never.ckpt")
+    assert not (tmp_path / "never.ckpt").exists()
