@@ -132,7 +132,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def summary_table(summary, embodiment: str, task: str) -> Table:
     table = Table(title=f"{task} on {embodiment}")
-    for col in ("episodes", "success %", "survival %", "pos err cm", "orn err deg", "wall s/episode"):
+    for col in ("episodes", "success %", "survival %", "pos err cm", "orn err deg", "wall s/episode", "policy faults"):
         table.add_column(col, justify="right")
     import numpy as np
 
@@ -143,6 +143,7 @@ def summary_table(summary, embodiment: str, task: str) -> Table:
         f"{100 * summary.position_error:.2f}",
         f"{np.degrees(summary.orientation_error):.2f}",
         f"{np.mean([r.wall_time_s for r in summary.results]):.2f}",
+        str(summary.policy_fault_episodes),
     )
     return table
 

@@ -106,6 +106,22 @@ class RunSummary:
                     counts[reason] = counts.get(reason, 0) + 1
         return dict(sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
 
+    def policy_faults(self) -> dict[str, int]:
+        """How many episodes each ``policy_fault`` reason (a policy that raised or returned a
+        malformed trajectory, see :class:`~core.runtime.episode.Episode`) occurred in, most
+        frequent first. The episode held instead of crashing, so without this count a broken
+        policy only shows as failed episodes."""
+        counts: dict[str, int] = {}
+        for r in self.results:
+            for reason in dict.fromkeys(reason for _, kind, reason in r.events if kind == "policy_fault"):
+                counts[reason] = counts.get(reason, 0) + 1
+        return dict(sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
+
+    @property
+    def policy_fault_episodes(self) -> int:
+        """Episodes with at least one ``policy_fault`` event."""
+        return sum(any(kind == "policy_fault" for _, kind, _ in r.events) for r in self.results)
+
     @property
     def orientation_error(self) -> float:
         return _nanmean([r.orientation_error for r in self.results])

@@ -3,8 +3,9 @@
 The config is resolved once per embodiment with only its ``[embodiment]`` line replaced (the
 controller falls back to each embodiment's default unless the config names one that fits).
 Each embodiment runs the same seeded episodes; the result is one table row per embodiment:
-success rate, tracking error, survival. Embodiments that lack a capability the task needs are
-reported as refused, with the reason, instead of run.
+success rate, tracking error, survival, and the episodes in which the policy faulted (a policy
+that raises only makes the robot hold, so this is where a broken plugin shows). Embodiments
+that lack a capability the task needs are reported as refused, with the reason, instead of run.
 """
 
 from __future__ import annotations
@@ -60,20 +61,24 @@ def zero_shot(config_path: Path, embodiments: tuple[str, ...], episodes: int | N
             "position_error_cm": 100 * summary.position_error,
             "orientation_error_deg": float(np.degrees(summary.orientation_error)),
             "failure_reasons": summary.failure_reasons(),
+            "policy_fault_episodes": summary.policy_fault_episodes, "policy_faults": summary.policy_faults(),
         })
     return rows
 
 
 def table(rows: list[dict[str, object]], title: str) -> Table:
     t = Table(title=title)
-    for col in ("embodiment", "controller", "episodes", "success %", "survival %", "pos err cm", "orn err deg"):
+    columns = ("embodiment", "controller", "episodes", "success %", "survival %", "pos err cm", "orn err deg",
+               "policy faults")  # fmt: skip
+    for col in columns:
         t.add_column(col, justify="right")
     for r in rows:
         if r["status"] != "ran":
-            t.add_row(str(r["embodiment"]), "-", "-", "refused", "-", "-", "-")
+            t.add_row(str(r["embodiment"]), "-", "-", "refused", *["-"] * (len(columns) - 4))
             continue
         t.add_row(str(r["embodiment"]), str(r["controller"]), str(r["episodes"]), f"{100 * r['success_rate']:.1f}",
-                  f"{100 * r['survival_rate']:.1f}", f"{r['position_error_cm']:.2f}", f"{r['orientation_error_deg']:.2f}")
+                  f"{100 * r['survival_rate']:.1f}", f"{r['position_error_cm']:.2f}", f"{r['orientation_error_deg']:.2f}",
+                  str(r.get("policy_fault_episodes", 0)))  # fmt: skip
     return t
 
 
@@ -83,12 +88,17 @@ def reasons_text(reasons: dict[str, int], between: str, separator: str) -> str:
 
 
 def failure_lines(rows: list[dict[str, object]]) -> list[str]:
-    """Per embodiment that ran, how many of its failed episodes each reason applies to."""
+    """Per embodiment that ran, how many of its failed episodes each reason applies to, and in
+    how many episodes the policy faulted (raised, or returned a malformed trajectory), by reason."""
     lines = []
     for r in rows:
         reasons = r.get("failure_reasons") or {}
         if reasons:
             lines.append(f"{r['embodiment']} failures: {reasons_text(reasons, ' ', ', ')}")
+        faults = r.get("policy_faults") or {}
+        if faults:
+            lines.append(f"{r['embodiment']} policy faults in {r['policy_fault_episodes']} of {r['episodes']} episodes: "
+                         f"{reasons_text(faults, ' x', ', ')}")  # fmt: skip
     return lines
 
 
@@ -113,6 +123,7 @@ def run(args: argparse.Namespace) -> int:
         with open(args.csv, "w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=keys)
             writer.writeheader()
-            writer.writerows({**r, "failure_reasons": reasons_text(r.get("failure_reasons", {}), ": ", "; ")} for r in rows)
+            writer.writerows({**r, "failure_reasons": reasons_text(r.get("failure_reasons", {}), ": ", "; "),
+                              "policy_faults": reasons_text(r.get("policy_faults", {}), ": ", "; ")} for r in rows)  # fmt: skip
         console.print(f"wrote {args.csv}")
     return 0

@@ -43,6 +43,25 @@ def test_run_prints_a_summary_and_writes_logs(tmp_path, capsys):
     assert (tmp_path / "episode_000.mcap").stat().st_size > 10_000
 
 
+def test_the_run_summary_counts_episodes_with_policy_faults():
+    from rich.console import Console
+
+    from core.cli import summary_table
+    from core.runtime.metrics import EpisodeResult, RunSummary
+
+    def episode(events):
+        return EpisodeResult(0, False, True, 1.0, 0.01, 0.01, 0.5, events=events)
+
+    faulted = [(0.2, "policy_fault", "policy raised ValueError: x"), (0.4, "policy_fault", "policy raised ValueError: x")]
+    summary = RunSummary([episode(faulted), episode([]), episode(faulted)])
+    console = Console(width=200, record=True)
+    console.print(summary_table(summary, "ur5e", "cup"))
+    text = console.export_text()
+    assert "policy faults" in text
+    (row,) = [line for line in text.splitlines() if line.lstrip("│| ").startswith("3 ")]
+    assert row.rstrip(" │|").split()[-1] == "2"
+
+
 def test_run_with_a_bad_config_is_a_clean_error(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text('[embodiment]\nname = "umi_gripper"\n[policy]\nname = "replay"\n[task]\nname = "reach"\n')

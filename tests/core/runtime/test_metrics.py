@@ -145,3 +145,20 @@ def test_outcome_names_the_first_unmet_condition_and_counts_the_rest():
     r.unmet = ["cup not centred on the saucer", "cup moving", "handle not to the left"]
     assert outcome(r) == "failure (time_limit: cup not centred on the saucer, +2 more)"
     assert outcome(result(0, 0.01, 0.01)) == "success"
+
+
+def test_policy_faults_count_episodes_per_reason_once_each():
+    def faulted(*reasons):
+        r = result(0, 0.01, 0.01, success=False)
+        r.events = [(0.1 * k, "policy_fault", reason) for k, reason in enumerate(reasons)] + [(2.0, "hold", "watchdog")]
+        return r
+
+    summary = RunSummary([
+        result(1, 0.01, 0.01),
+        faulted("policy raised ValueError: bad", "policy raised ValueError: bad"),  # twice in one episode: counted once
+        faulted("policy raised ValueError: bad", "policy output rejected: NaN"),
+        faulted(),
+    ])  # fmt: skip
+    assert summary.policy_faults() == {"policy raised ValueError: bad": 2, "policy output rejected: NaN": 1}
+    assert summary.policy_fault_episodes == 2
+    assert RunSummary([result(0, 0.0, 0.0)]).policy_faults() == {}

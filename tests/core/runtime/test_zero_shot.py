@@ -5,8 +5,10 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
+from rich.console import Console
+
 from core.cli import main
-from core.runtime.zero_shot import failure_lines
+from core.runtime.zero_shot import failure_lines, table
 
 
 def test_failure_lines_name_each_bodys_reasons():
@@ -16,6 +18,23 @@ def test_failure_lines_name_each_bodys_reasons():
         {"embodiment": "go2_arx5", "status": "refused", "reason": "no arm"},
     ]
     assert failure_lines(rows) == ["ur5e failures: handle not to the left 3, cup moving 1"]
+
+
+def test_policy_faults_are_a_column_and_a_line():
+    """A policy that raises makes the robot hold; the table and the lines say how often."""
+    rows = [
+        {"embodiment": "ur5e", "status": "ran", "controller": "ik", "episodes": 4, "success_rate": 0.0,
+         "survival_rate": 1.0, "position_error_cm": 0.5, "orientation_error_deg": 1.0, "failure_reasons": {},
+         "policy_fault_episodes": 3, "policy_faults": {"policy raised RuntimeError: shape": 3}},
+        {"embodiment": "go2_arx5", "status": "refused", "reason": "no arm"},
+    ]  # fmt: skip
+    assert failure_lines(rows) == ["ur5e policy faults in 3 of 4 episodes: policy raised RuntimeError: shape x3"]
+    console = Console(width=200, record=True)
+    console.print(table(rows, "t"))
+    text = console.export_text()
+    assert "policy faults" in text
+    (ur5e_line,) = [line for line in text.splitlines() if "ur5e" in line]
+    assert ur5e_line.rstrip(" │|").split()[-1] == "3"
 
 
 def test_zero_shot_prints_the_reasons_and_writes_them_to_the_csv(tmp_path, capsys):
@@ -30,4 +49,6 @@ def test_zero_shot_prints_the_reasons_and_writes_them_to_the_csv(tmp_path, capsy
     assert "umi_gripper failures: " in printed and "cup not centred on the saucer 1" in printed
     (row,) = csv.DictReader(out_csv.open())
     assert row["embodiment"] == "umi_gripper" and float(row["success_rate"]) == 0.0
+    assert row["policy_fault_episodes"] == "0" and row["policy_faults"] == ""
+    assert "policy faults in" not in printed
     assert "cup not centred on the saucer: 1" in row["failure_reasons"]
