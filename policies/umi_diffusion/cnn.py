@@ -79,6 +79,9 @@ def spatial_softmax(maps: torch.Tensor) -> torch.Tensor:
 class ConvEncoder(nn.Module):
     """See the module docstring."""
 
+    #: the buffers :meth:`standardise` uses (the feature cache leaves them out of its digest)
+    statistics: tuple[str, ...] = ("feature_mean", "feature_std")
+
     def __init__(self, cfg: CnnConfig) -> None:
         super().__init__()
         if len(cfg.channels) != len(cfg.kernels) or len(cfg.channels) < 2:
@@ -99,14 +102,22 @@ class ConvEncoder(nn.Module):
         self.feature_mean.copy_(mean)
         self.feature_std.copy_(std)
 
-    def pooled(self, x: torch.Tensor) -> torch.Tensor:
-        """The image feature ``(N, 2C)`` the policy conditions on."""
+    def raw_features(self, x: torch.Tensor) -> torch.Tensor:
+        """The keypoints ``(N, 2C)`` before :meth:`standardise` (what the image alone decides)."""
         size = self.cfg.img_size
         if x.shape[-2:] != (size, size):
             raise CheckpointError(f"the image encoder takes {size}x{size} images, got {tuple(x.shape[-2:])}")
         for layer in self.layers:
             x = layer(x)
-        return (spatial_softmax(x) - self.feature_mean) / self.feature_std
+        return spatial_softmax(x)
+
+    def standardise(self, keypoints: torch.Tensor) -> torch.Tensor:
+        """``(keypoints - feature_mean) / feature_std``, ``(..., 2C)``."""
+        return (keypoints - self.feature_mean) / self.feature_std
+
+    def pooled(self, x: torch.Tensor) -> torch.Tensor:
+        """The image feature ``(N, 2C)`` the policy conditions on."""
+        return self.standardise(self.raw_features(x))
 
     forward = pooled
 

@@ -1,7 +1,9 @@
 """The image encoder of a policy: a CLIP ViT (:mod:`.vit`, UMI's) or the small CNN (:mod:`.cnn`).
 
 One place decides which, from the UMI config's ``obs_encoder.model_name``; both expose
-``pooled(images (N, 3, S, S)) -> (N, feature_dim)``.
+``pooled(images (N, 3, S, S)) -> (N, feature_dim)``, which is
+``standardise(raw_features(images))``, and ``statistics``: the names of the buffers
+``standardise`` uses (the CNN's ``feature_mean`` / ``feature_std``; none for the ViT).
 """
 
 from __future__ import annotations

@@ -6,13 +6,18 @@ every training with the same encoder computes the same features again. ``mobiliz
 train-policy --feature-cache DIR`` keeps them:
 
 ``DIR/<encoder digest>/<episode digest>.npy``: ``(frames, D)`` float32, one episode's features
-of one camera stream.
+of one camera stream **before the encoder's output standardisation** (a CNN's keypoints,
+``raw_image_features``); the features a training uses are these standardised with the
+encoder's current statistics, computed the same way as without the cache.
 
-* The **encoder digest** (:func:`encoder_digest`) hashes everything the features depend on: the
-  stream's encoder weights and buffers (names, dtypes, shapes, bytes; the feature statistics
-  included), the image transform's settings (the ``"deterministic"`` one the policy runs), the
-  stream's image shape and :data:`FORMAT`. Any change gives a new directory; nothing is reused
-  across encoders.
+* The **encoder digest** (:func:`encoder_digest`) hashes everything the stored features depend
+  on: the stream's encoder weights and buffers (names, dtypes, shapes, bytes) except the
+  standardisation's statistics (the encoder's ``statistics``), the image transform's settings
+  (the ``"deterministic"`` one the policy runs), the stream's image shape and :data:`FORMAT`.
+  Any change gives a new directory; nothing is reused across encoders. Fine-tuning a policy
+  (``--init-from``), whose encoder kept its weights but got statistics fitted to its training
+  data, therefore finds the features of the training that froze that encoder
+  (``--encoder-from``).
 * The **episode digest** (:func:`episode_digest`) hashes the episode's camera frames themselves
   (shape, dtype, bytes), not a path or a time stamp: an episode is found again in any
   dataset or pooling order, and a re-collected dataset with other frames misses.
@@ -37,7 +42,7 @@ import numpy as np
 import torch
 
 #: bumped when what a cache file holds changes meaning
-FORMAT = "mobilize-umi-features-1"
+FORMAT = "mobilize-umi-features-2"  # 2: unstandardised features; 1 held standardised ones
 
 log = logging.getLogger(__name__)
 
@@ -47,13 +52,17 @@ def _hasher() -> hashlib.blake2b:
 
 
 def encoder_digest(encoder: torch.nn.Module, transform_settings: dict, image_shape: tuple[int, ...]) -> str:
-    """Hex digest of one stream's ``encoder`` (its state dict), the ``transform_settings``
-    (``AugmentConfig.to_dict()`` and the mode) and the stream's ``(3, h, w)`` image shape."""
+    """Hex digest of one stream's ``encoder`` (its state dict without the buffers named in its
+    ``statistics``), the ``transform_settings`` (``AugmentConfig.to_dict()`` and the mode) and the
+    stream's ``(3, h, w)`` image shape."""
     h = _hasher()
     h.update(FORMAT.encode())
     h.update(repr(sorted(transform_settings.items())).encode())
     h.update(repr(tuple(image_shape)).encode())
+    statistics = set(getattr(encoder, "statistics", ()))
     for name, value in sorted(encoder.state_dict().items()):
+        if name in statistics:
+            continue
         value = value.detach().cpu().contiguous()
         h.update(f"{name}|{value.dtype}|{tuple(value.shape)}".encode())
         h.update(value.view(torch.uint8).numpy().tobytes() if value.numel() else b"")

@@ -50,10 +50,17 @@ class ObsEncoder(nn.Module):
     ) -> torch.Tensor:
         """``(N, 3, S, S)`` images of stream ``key`` -> ``(N, D)`` features, after ``transform``
         (default: the encoder's own)."""
+        return self.key_model_map[key].standardise(self.raw_image_features(key, images, transform))
+
+    def raw_image_features(
+        self, key: str, images: torch.Tensor, transform: ImageTransform | None = None
+    ) -> torch.Tensor:
+        """:meth:`image_features` before the encoder's output standardisation (a CNN's keypoints;
+        a ViT's features as they are), ``(N, D)``."""
         transform = transform or self.transform
         if transform is not None:
             images = transform(images)
-        return self.key_model_map[key].pooled(images)
+        return self.key_model_map[key].raw_features(images)
 
     def condition(
         self,

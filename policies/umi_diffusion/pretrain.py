@@ -291,11 +291,12 @@ def pretrain_encoder_on_views(
 
 def _encode_frames(model: UmiDiffusionModel, key: ObsKey, frames: np.ndarray, transform: ImageTransform,
                    device: torch.device) -> torch.Tensor:  # fmt: skip
-    """``(n, D)`` CPU features of ``frames`` ``(n, H, W, 3)`` uint8 of stream ``key``, in batches of :data:`CACHE_BATCH`."""
+    """``(n, D)`` CPU features of ``frames`` ``(n, H, W, 3)`` uint8 of stream ``key`` before the
+    encoder's standardisation (``raw_image_features``), in batches of :data:`CACHE_BATCH`."""
     parts = []
     for a in range(0, len(frames), CACHE_BATCH):
-        images = np.stack([prepare_image(f, key.shape[1:]) for f in frames[a : a + CACHE_BATCH]])
-        parts.append(model.obs_encoder.image_features(key.name, torch.from_numpy(images).to(device), transform).cpu())
+        images = torch.from_numpy(np.stack([prepare_image(f, key.shape[1:]) for f in frames[a : a + CACHE_BATCH]]))
+        parts.append(model.obs_encoder.raw_image_features(key.name, images.to(device), transform).cpu())
     return torch.cat(parts)
 
 
@@ -306,13 +307,15 @@ def cached_features(model: UmiDiffusionModel, ds: UmiDataset, device: torch.devi
     """``{rgb key: (N, D)}``: the (frozen) image encoder's features of every frame, through the
     ``"deterministic"`` transform the deployed policy uses; computed per episode, in batches of
     :data:`CACHE_BATCH`, or read from ``cache`` (:mod:`.feature_cache`), which then keeps the
-    episodes it did not hold."""
+    episodes it did not hold. The cache holds the features before the encoder's standardisation;
+    both ways they are standardised here, with the encoder's current statistics."""
     encoder = model.obs_encoder
     transform = ImageTransform(model.spec.augment, "deterministic")
     settings = {**model.spec.augment.to_dict(), "mode": transform.mode}
     out = {}
     for key in model.spec.rgb_keys:
-        digest = None if cache is None else encoder_digest(encoder.key_model_map[key.name], settings, key.shape)
+        stream = encoder.key_model_map[key.name]
+        digest = None if cache is None else encoder_digest(stream, settings, key.shape)
         chunks: list[torch.Tensor] = []
         t0, computed, reused, reported = time.perf_counter(), 0, 0, 0
         for start, stop in zip(ds.episode_starts(), ds.episode_ends):
@@ -325,7 +328,7 @@ def cached_features(model: UmiDiffusionModel, ds: UmiDataset, device: torch.devi
                     cache.store(digest, episode, features)
             else:
                 reused += int(stop - start)
-            chunks.append(features)
+            chunks.append(stream.standardise(features.to(device)).cpu())
             done = int(stop)
             if log is not None and done - reported >= CACHE_PROGRESS_FRAMES and done < len(ds):
                 reported = done

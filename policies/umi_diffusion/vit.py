@@ -215,3 +215,10 @@ class VisionTransformer(nn.Module):
         """The image feature ``(B, D)`` the policy conditions on: the CLS token (UMI ignores
         ``feature_aggregation`` for ViTs)."""
         return self(x)[:, 0]
+
+    #: no output standardisation: :meth:`raw_features` is :meth:`pooled`, :meth:`standardise` the identity
+    statistics: tuple[str, ...] = ()
+    raw_features = pooled
+
+    def standardise(self, features: torch.Tensor) -> torch.Tensor:
+        return features

@@ -44,13 +44,13 @@ class _CountingEncoder:
 
     def __init__(self, model: UmiDiffusionModel) -> None:
         self.frames = 0
-        inner = model.obs_encoder.image_features
+        inner = model.obs_encoder.raw_image_features
 
         def counted(key, images, transform=None):
             self.frames += images.shape[0]
             return inner(key, images, transform)
 
-        model.obs_encoder.image_features = counted
+        model.obs_encoder.raw_image_features = counted
 
 
 def test_cached_features_are_bit_for_bit_the_computed_ones_and_skip_the_encoder(datasets, tmp_path):
@@ -105,7 +105,7 @@ def test_another_encoder_or_other_frames_miss(datasets, tmp_path):
     assert (cache.hits, cache.misses) == (1, 1)
 
 
-def test_feature_statistics_and_transform_settings_are_part_of_the_encoder(datasets):
+def test_transform_settings_are_part_of_the_encoder_and_feature_statistics_are_not(datasets):
     a, _ = datasets
     model = _model(open_dataset(a))
     encoder = model.obs_encoder.key_model_map["camera0_rgb"]
@@ -114,8 +114,33 @@ def test_feature_statistics_and_transform_settings_are_part_of_the_encoder(datas
     assert before == encoder_digest(encoder, settings_, (3, IMAGE, IMAGE))
     assert before != encoder_digest(encoder, {**settings_, "mode": "umi"}, (3, IMAGE, IMAGE))
     assert before != encoder_digest(encoder, settings_, (3, IMAGE + 4, IMAGE + 4))
-    encoder.set_feature_statistics(torch.zeros_like(encoder.feature_mean), torch.full_like(encoder.feature_std, 2.0))
-    assert before != encoder_digest(encoder, settings_, (3, IMAGE, IMAGE))
+    encoder.set_feature_statistics(torch.full_like(encoder.feature_mean, 0.1), torch.full_like(encoder.feature_std, 2.0))
+    assert before == encoder_digest(encoder, settings_, (3, IMAGE, IMAGE)), "the cache holds unstandardised features"
+
+
+def test_features_read_back_are_standardised_with_the_encoders_current_statistics(datasets, tmp_path):
+    """The cache holds the keypoints before standardisation. A fine-tuned policy's encoder has
+    the same weights and new statistics: it reads the cache its frozen encoder filled, and gets
+    bit for bit the features it would compute."""
+    a, _ = datasets
+    ds = open_dataset(a)
+    model = _model(ds)
+    encoder = model.obs_encoder.key_model_map["camera0_rgb"]
+    encoder.set_feature_statistics(torch.full_like(encoder.feature_mean, 0.1), torch.full_like(encoder.feature_std, 0.5))
+    cache = FeatureCache(tmp_path)
+    before = cached_features(model, ds, CPU, log=None, cache=cache)["camera0_rgb"]
+    digest = encoder_digest(encoder, {**model.spec.augment.to_dict(), "mode": "deterministic"}, (3, IMAGE, IMAGE))
+    stored = torch.cat([cache.load(digest, episode_digest(ds.images[s:e]), int(e - s))
+                        for s, e in zip(ds.episode_starts(), ds.episode_ends)])  # fmt: skip
+    torch.testing.assert_close(stored, before * 0.5 + 0.1, rtol=0, atol=1e-6)
+    assert float(stored.abs().max()) <= 1.0, "keypoints lie in [-1, 1]"
+    encoder.set_feature_statistics(stored.mean(0), stored.std(0))
+    counter = _CountingEncoder(model)
+    cache = FeatureCache(tmp_path)
+    after = cached_features(model, ds, CPU, log=None, cache=cache)["camera0_rgb"]
+    assert (cache.hits, cache.misses) == (2, 0) and counter.frames == 0
+    assert torch.equal(after, cached_features(model, ds, CPU, log=None)["camera0_rgb"])
+    assert float(after.mean(0).abs().max()) < 1e-4 and float((after.std(0) - 1).abs().max()) < 1e-4
 
 
 @settings(max_examples=30, deadline=None)
@@ -196,6 +221,13 @@ def test_training_with_the_cache_writes_the_same_checkpoint_and_reads_it_back(da
     for run in ("fill", "reuse"):
         assert weights[run].keys() == weights["plain"].keys()
         assert all(torch.equal(v, weights["plain"][k]) for k, v in weights[run].items()), run
+    frozen, fitted = (read_checkpoint(p).state_dicts["ema_model"] for p in (encoder, outs["plain"]))
+    stats = "obs_encoder.key_model_map.camera0_rgb.feature_std"
+    assert not torch.equal(frozen[stats], fitted[stats]), "the U-Net training fitted new statistics"
+    tuned = tmp_path / "tuned.ckpt"
+    assert main(["train-policy", *common[:2], str(tuned), "--size", "small", "--steps", "1", "--batch-size", "8",
+                 "--init-from", str(outs["plain"]), "--feature-cache", str(tmp_path / "cache")]) == 0  # fmt: skip
+    assert "200 frames read from" in capsys.readouterr().out, "fine-tuning finds the frozen encoder's features"
 
 
 def test_the_cache_is_refused_where_nothing_is_frozen(datasets, tmp_path):
