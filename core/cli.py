@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from pathlib import Path
 
@@ -216,6 +217,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted; episode logs written so far are closed and readable", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader of a pipe stopped (`mobilize policy info X | head`): stdout is pointed at
+        # /dev/null so the interpreter's final flush does not raise again, and the exit status is
+        # 1, as rich's console gives for what it prints
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
 
 
 if __name__ == "__main__":

@@ -101,3 +101,17 @@ def test_output_to_a_file_or_pipe_is_flushed_at_every_line():
     line_buffer(captured)
     captured.write("x\n")
     assert captured.getvalue() == "x\n"
+
+
+@pytest.mark.parametrize("argv", [["plugins", "list"], ["policy", "info", "policies/umi_diffusion/assets/tiny_random.ckpt"]])
+def test_a_reader_that_stops_early_is_not_a_traceback(argv):
+    """``mobilize ... | head -1``: the pipe closes before the output is written (rich's console
+    prints the first, plain ``print`` the second)."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "core.cli", *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # the reader is gone before the first line
+    _, err = proc.communicate(timeout=120)
+    assert b"Traceback" not in err and b"Exception ignored" not in err, err.decode()
+    assert proc.returncode == 1
