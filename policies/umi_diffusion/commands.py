@@ -49,8 +49,9 @@ def add_subcommands(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "slim",
         help="keep only the weights a UMI .ckpt's policy runs, as float16 (what train-policy --slim writes)",
-        description="Write OUT.ckpt: IN.ckpt's EMA weights (the model's, without EMA) with parameters as float16, "
-                    "a quarter of the size; the config and pickles entries are kept as they are.",
+        description="Write OUT.ckpt: the weights IN.ckpt's policy runs (ema_model when cfg.training.use_ema, else "
+                    "model) with parameters as float16, a quarter of the size; the config and pickles entries are "
+                    "kept as they are.",
     )  # fmt: skip
     p.add_argument("input", type=Path, metavar="IN", help="UMI .ckpt file")
     p.add_argument("output", type=Path, metavar="OUT", help="output .ckpt file")
