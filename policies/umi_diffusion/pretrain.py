@@ -328,7 +328,7 @@ def cached_features(model: UmiDiffusionModel, ds: UmiDataset, device: torch.devi
                     cache.store(digest, episode, features)
             else:
                 reused += int(stop - start)
-            chunks.append(stream.standardise(features.to(device)).cpu())
+            chunks.append(stream.standardise(features.to(device)))
             done = int(stop)
             if log is not None and done - reported >= CACHE_PROGRESS_FRAMES and done < len(ds):
                 reported = done
@@ -336,7 +336,7 @@ def cached_features(model: UmiDiffusionModel, ds: UmiDataset, device: torch.devi
                 left = "" if not computed else f", {(len(ds) - done) / rate / 60:.1f} min left at most"
                 log(f"caching {key.name} features: {done}/{len(ds)} frames ({reused} from the feature cache), "
                     f"{rate:.0f} frames/s computed{left}")  # fmt: skip
-        out[key.name] = torch.cat(chunks).to(device)
+        out[key.name] = torch.cat(chunks)
         if log is not None:
             source = "" if cache is None else f"; {reused} frames read from {cache.root}, {computed} computed"
             log(f"cached {key.name} features of {len(ds)} frames: {tuple(out[key.name].shape)}{source}")
