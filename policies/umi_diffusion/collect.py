@@ -114,6 +114,7 @@ def collect(config: Path, out: Path, episodes: int, image_size: int = 96, fps: f
     first_seed = cfg.seed if seed is None else seed
     writer: DatasetWriter | None = None  # opened at the first kept episode: never an empty dataset
     successes, start = 0, time.perf_counter()
+    predictions = expert_predictions = 0  # DAgger: over the whole round
     try:
         for k in range(episodes):
             parts = build_parts(resolved, first_seed + k)
@@ -141,7 +142,10 @@ def collect(config: Path, out: Path, episodes: int, image_size: int = 96, fps: f
             if result.success or keep_failures:
                 writer = writer or DatasetWriter(out)
                 writer.append(recorder.episode())  # on disk now: an interruption keeps it
-            share = f", expert drove {driver.expert_share:.0%}" if isinstance(driver, ShadowedPolicy) else ""
+            share = ""
+            if isinstance(driver, ShadowedPolicy):
+                predictions, expert_predictions = predictions + driver.predictions, expert_predictions + driver.expert_predictions
+                share = f", expert drove {driver.expert_share:.0%}"
             log(f"episode {k + 1}/{episodes} seed {first_seed + k}: {'success' if result.success else 'failure'}"
                 f"{share}, {len(recorder.images)} frames, kept {len(writer) if writer else 0}, "
                 f"{time.perf_counter() - start:.0f} s")  # fmt: skip
@@ -151,7 +155,12 @@ def collect(config: Path, out: Path, episodes: int, image_size: int = 96, fps: f
     if writer is None:
         raise SystemExit("no episode succeeded: nothing to write (use --keep-failures to write them anyway)")
     log(f"wrote {out}: {len(writer)} episodes, {writer.frames} frames of {image_size}x{image_size} px at {fps:g} fps")
-    return {"episodes": float(episodes), "kept": float(len(writer)), "success_rate": successes / episodes}
+    summary = {"episodes": float(episodes), "kept": float(len(writer)), "success_rate": successes / episodes}
+    if learner_run is not None:
+        summary["expert_share"] = expert_predictions / predictions if predictions else 0.0
+        log(f"DAgger round: the expert drove {summary['expert_share']:.1%} of {predictions} predictions; "
+            f"{successes} of {episodes} episodes succeeded with its help")  # fmt: skip
+    return summary
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import zarr
 
 from core.cli import main
 
 
-def test_collect_train_and_run(tmp_path):
+def test_collect_train_and_run(tmp_path, capsys):
     config = tmp_path / "demo.toml"
     config.write_text(open("configs/reach_umi_gripper.toml").read().replace("[run]", "[run]\nepisode_length_s = 1.0"))
     data = tmp_path / "demos.zarr"
@@ -37,10 +39,20 @@ def test_collect_train_and_run(tmp_path):
 
     # DAgger: the trained policy drives, the expert's commands are recorded beside its states
     dagger = tmp_path / "dagger.zarr"
-    assert main(["collect", str(config), str(dagger), "--episodes", "1", "--fps", "20", "--image-size", "32",
+    capsys.readouterr()
+    assert main(["collect", str(config), str(dagger), "--episodes", "2", "--fps", "20", "--image-size", "32",
                  "--learner", str(run)]) == 0  # fmt: skip
+    lines = capsys.readouterr().out.splitlines()
     root = zarr.open(str(dagger), mode="r")
-    assert root["data/commanded_eef_pos"].shape == (21, 3)
+    assert root["data/commanded_eef_pos"].shape == (42, 3)
+    # the round's summary adds up its episodes: 2 x 5 predictions (5 Hz for 1 s), and the shares
+    # and successes of the episode lines (the takeover itself: test_umi_expert_commands.py)
+    shares = [int(re.search(r"expert drove (\d+)%", line).group(1)) for line in lines[:2]]
+    summary = re.fullmatch(r"DAgger round: the expert drove ([\d.]+)% of 10 predictions; (\d) of 2 episodes "
+                           r"succeeded with its help", lines[-1])  # fmt: skip
+    assert summary is not None, lines[-1]
+    assert abs(float(summary.group(1)) - sum(shares) / 2) <= 0.5
+    assert int(summary.group(2)) == sum(": success," in line for line in lines[:2])
 
 
 def test_collect_records_the_tasks_object_poses(tmp_path):
