@@ -144,7 +144,8 @@ def collect(config: Path, out: Path, episodes: int, image_size: int = 96, fps: f
                 writer.append(recorder.episode())  # on disk now: an interruption keeps it
             share = ""
             if isinstance(driver, ShadowedPolicy):
-                predictions, expert_predictions = predictions + driver.predictions, expert_predictions + driver.expert_predictions
+                predictions += driver.predictions
+                expert_predictions += driver.expert_predictions
                 share = f", expert drove {driver.expert_share:.0%}"
             log(f"episode {k + 1}/{episodes} seed {first_seed + k}: {'success' if result.success else 'failure'}"
                 f"{share}, {len(recorder.images)} frames, kept {len(writer) if writer else 0}, "
