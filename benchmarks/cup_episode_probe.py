@@ -11,7 +11,9 @@ policy's) on ``--embodiment`` and prints one line per episode:
 * when the cup first rises 2 cm, and its highest rise;
 * the cup's largest tilt from upright while lifted [deg] (a cup turning in the fingers);
 * the TCP's speed and acceleration, 95th percentiles over the episode [m/s, m/s²];
-* the final cup-saucer centre distance and the first unmet success condition;
+* the handle's direction at the start and its final error from the task's +y [deg] (the
+  success tolerance is 15 deg), the final cup-saucer centre distance and the first unmet
+  success condition;
 
 then the counts: grasps within 3 cm (across and in height), how many of those close with the
 cup's axis beyond a pad's edge (and how many of those tip it) and their largest lag, lifts,
@@ -36,6 +38,8 @@ from core.registry import default_registry
 from core.runtime.run import outcome, run_episodes
 from core.runtime.zero_shot import on_embodiment
 from embodiments.umi_gripper.geometry import PAD_HALF_WIDTH
+from tasks.cup_rearrangement.scene import handle_yaw
+from tasks.cup_rearrangement.task import HANDLE_TARGET_YAW
 
 CONFIG = "configs/cup_umi_diffusion.toml"
 #: physics steps between two samples of an episode's state
@@ -68,6 +72,7 @@ def probe(episode, record: dict[str, list]) -> None:
     record["target"].append(target)
     record["tilt"].append(np.degrees(geo.tilt_angle(T_cup[:3, :3])))
     record["saucer"].append(T_saucer[:3, 3].copy())
+    record["handle"].append(handle_yaw(T_cup[:3, :3]))
 
 
 def summarise(record: dict[str, list]) -> dict[str, float]:
@@ -92,6 +97,8 @@ def summarise(record: dict[str, list]) -> dict[str, float]:
         "speed_p95": float(np.percentile(np.linalg.norm(velocity, axis=1), 95)),
         "accel_p95": float(np.percentile(np.linalg.norm(acceleration, axis=1), 95)),
         "saucer_cm": 100 * np.linalg.norm(cup[-1, :2] - np.array(record["saucer"])[-1, :2]),
+        "handle_start_deg": np.degrees(geo.wrap_angle(record["handle"][0] - HANDLE_TARGET_YAW)),
+        "handle_deg": np.degrees(geo.wrap_angle(record["handle"][-1] - HANDLE_TARGET_YAW)),
     }
 
 
@@ -122,7 +129,8 @@ def main(argv: list[str] | None = None) -> int:
     def on_start(k, episode):
         for geom in args.hide:
             episode.model.geom(geom).rgba[3] = 0.0
-        record: dict[str, list] = {key: [] for key in ("t", "width", "tcp", "target", "cup", "cup_in_tcp", "tilt", "saucer")}
+        keys = ("t", "width", "tcp", "target", "cup", "cup_in_tcp", "tilt", "saucer", "handle")
+        record: dict[str, list] = {key: [] for key in keys}
         records.append(record)
         episode.step_hooks.append(lambda e: probe(e, record))
 
@@ -133,6 +141,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{s['lag_cm']:.1f} cm from its target; "
               f"lifts at {s['lift_s']:.1f} s, up to {s['rise_cm']:.1f} cm; "
               f"tilt while lifted {s['tilt_deg']:.0f} deg; TCP p95 {s['speed_p95']:.2f} m/s, {s['accel_p95']:.1f} m/s²; "
+              f"handle {s['handle_start_deg']:+.0f} deg from the left at the start, {s['handle_deg']:+.0f} at the end; "
               f"cup {s['saucer_cm']:.1f} cm from the saucer; {outcome(result)}", flush=True)  # fmt: skip
 
     summary = run_episodes(resolve(config, default_registry()), args.episodes, on_episode, on_start=on_start)

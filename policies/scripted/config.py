@@ -32,3 +32,9 @@ class ScriptedOptions(BaseModel):
         "default: half the range of the embodiment's last joint less 0.15 rad, unlimited for a floating gripper or a "
         "wrist that turns a full circle",
     )
+    cup_grasp: Literal["neutral_wrist", "fixed_side"] = Field(
+        "neutral_wrist",
+        description="which of the two grasps across the cup (perpendicular to the handle): 'neutral_wrist' the one "
+        "keeping the wrist's yaw nearest neutral; 'fixed_side' always the one with the handle on the same side of the "
+        "hand, so the TCP always ends at yaw +90 deg and the turn left is a function of the wrist's yaw alone",
+    )

@@ -4,7 +4,11 @@ Reads ``cup_pose``, ``saucer_pose``, ``cup_radius``, ``cup_height``, ``saucer_th
 (task frame, see :mod:`tasks.cup_rearrangement.task`). The TCP points down (UMI TCP z =
 task -z) and the fingers close across the cup, perpendicular to the handle; of the two such
 grasps it takes the one that keeps the wrist's yaw (grasp and final) nearest to the neutral
-top-down pose, so the cup is turned by at most 180 deg, the way chosen.
+top-down pose, so the cup is turned by at most 180 deg, the way chosen. With ``fixed_side``
+(option ``cup_grasp = "fixed_side"``) it always takes the one with the handle on the same side
+of the hand (TCP yaw = the handle's direction): the TCP then always ends at yaw +90 deg, and
+the turn left at any moment is a function of the wrist's yaw alone, where with the two grasps
+it also depends on which side of the hand the handle is (see :func:`choose_grasp_yaw`).
 
 Phases (each a :class:`~policies.scripted.plan.Plan`, checked against the observed state):
 
@@ -57,35 +61,43 @@ MAX_GRASP_SKEW_RAD = np.radians(35.0)
 GRASP_SKEW_STEP_RAD = np.radians(5.0)
 
 
-def choose_grasp_yaw(handle: float, target_handle: float = np.pi / 2) -> tuple[float, float]:
+def choose_grasp_yaw(
+    handle: float, target_handle: float = np.pi / 2, fixed_side: bool = False
+) -> tuple[float, float]:
     """``(grasp yaw, turn)`` [rad]: the TCP yaw that closes the fingers across the cup and the
     signed turn about z that brings the handle to ``target_handle``.
 
     The fingers close along the TCP x axis, ``(sin yaw, -cos yaw)``; it is perpendicular to the
     handle for ``yaw = handle`` or ``handle - pi``. The one chosen keeps ``max(|grasp yaw|,
-    |grasp yaw + turn|)`` smallest (the wrist stays near neutral).
+    |grasp yaw + turn|)`` smallest (the wrist stays near neutral). With ``fixed_side`` it is
+    always ``yaw = handle``: the final yaw is then always ``target_handle``, whatever the
+    handle's start, and the turn left is ``target_handle`` less the TCP's yaw. (A policy
+    conditioned linearly on the wrist's yaw, as a diffusion U-Net's FiLM layers are, can read
+    that; with both grasps the turn left flips with the side of the hand the handle is on.)
     """
     turn = geo.wrap_angle(target_handle - handle)
-    options = [geo.wrap_angle(handle), geo.wrap_angle(handle - np.pi)]
+    options = [geo.wrap_angle(handle)] if fixed_side else [geo.wrap_angle(handle), geo.wrap_angle(handle - np.pi)]
     best = min(options, key=lambda y: (max(abs(y), abs(y + turn)), abs(y)))
     return best, turn
 
 
 def plan_grasp(
-    handle: float, az_cup: float, az_saucer: float, limit: float | None, target_handle: float = np.pi / 2
+    handle: float, az_cup: float, az_saucer: float, limit: float | None, target_handle: float = np.pi / 2,
+    fixed_side: bool = False,
 ) -> tuple[float, float, bool]:
     """``(grasp yaw, turn, complete)`` [rad] for a wrist whose roll stays within ``limit`` of
     neutral; neutral is the yaw pointing from the robot's base towards the cup (``az_cup``) or
     the saucer (``az_saucer``). The wrist roll is taken as ``TCP yaw - azimuth``.
 
-    Without a limit: :func:`choose_grasp_yaw`, complete. Otherwise the grasp yaw may be skewed
+    Without a limit: :func:`choose_grasp_yaw`, complete. ``fixed_side``: only the grasps with
+    the handle on the same side of the hand (:func:`choose_grasp_yaw`). Otherwise the grasp yaw may be skewed
     by up to :data:`MAX_GRASP_SKEW_RAD` from perpendicular to the handle (the least skew that
     fits is taken) and the turn may go either way round. When no grasp fits the whole turn,
     ``complete`` is False and ``turn`` is the largest part of it the wrist allows with the cup
     turned in place (then put down and grasped again).
     """
     if limit is None:
-        yaw, turn = choose_grasp_yaw(handle, target_handle)
+        yaw, turn = choose_grasp_yaw(handle, target_handle, fixed_side)
         return yaw, turn, True
     t0 = geo.wrap_angle(target_handle - handle)
     turns = (t0, t0 - 2.0 * np.pi * np.sign(t0)) if abs(t0) > 1e-9 else (t0,)
@@ -94,7 +106,7 @@ def plan_grasp(
     skews = sorted((k * GRASP_SKEW_STEP_RAD for k in range(-n, n + 1)), key=abs)
     best, partial = None, None
     for skew in skews:
-        for flip in (0.0, np.pi):
+        for flip in (0.0,) if fixed_side else (0.0, np.pi):
             yaw = geo.wrap_angle(handle + skew + flip)
             w_grasp = geo.wrap_angle(yaw - az_cup)
             if abs(w_grasp) > limit:
@@ -111,7 +123,7 @@ def plan_grasp(
     if best is not None:
         return best[1], best[2], True
     if partial is None:  # not even a grasp fits: the least bad perpendicular one
-        yaw, turn = choose_grasp_yaw(handle, target_handle)
+        yaw, turn = choose_grasp_yaw(handle, target_handle, fixed_side)
         return yaw, turn, True
     return partial[0], partial[1], False
 
@@ -197,7 +209,8 @@ class CupBehaviour(Behaviour):
         self.set_phase(obs.t, "pick")
         self.cup_ref = cup.copy()
         yaw, self.turn, self.complete = plan_grasp(
-            handle_yaw(cup[:3, :3]), self._azimuth(s, cup), self._azimuth(s, s["saucer_pose"]), self.wrist_roll_limit
+            handle_yaw(cup[:3, :3]), self._azimuth(s, cup), self._azimuth(s, s["saucer_pose"]), self.wrist_roll_limit,
+            fixed_side=self.options.cup_grasp == "fixed_side",
         )
         plan = self.new_plan(obs)
         T0 = plan.last.T

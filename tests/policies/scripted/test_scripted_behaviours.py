@@ -97,6 +97,29 @@ def test_grasp_yaw_closes_across_the_cup_and_turns_the_handle_left(handle):
     assert max(abs(yaw), abs(yaw + turn)) <= np.pi + 1e-9  # the wrist stays within half a turn of neutral
 
 
+@given(st.floats(-np.pi, np.pi))
+def test_fixed_side_grasp_always_ends_at_the_same_wrist_yaw(handle):
+    yaw, turn = choose_grasp_yaw(handle, fixed_side=True)
+    T = tcp_down(yaw, np.zeros(3))
+    handle_in_tcp = T[:3, :3].T @ np.array([np.cos(handle), np.sin(handle), 0.0])
+    np.testing.assert_allclose(handle_in_tcp, tcp_down(0.0, np.zeros(3))[:3, :3].T @ [1.0, 0.0, 0.0], atol=1e-9)
+    assert abs(T[:3, 0] @ np.array([np.cos(handle), np.sin(handle), 0.0])) < 1e-9  # still across the handle
+    assert np.cos(handle + turn - np.pi / 2) == pytest.approx(1.0)  # handle to +y
+    assert np.cos(yaw + turn - np.pi / 2) == pytest.approx(1.0)  # the wrist always ends at yaw +90 deg
+    # the two rules differ only in the grasp's side: the same turn, the yaw the same or half a turn apart
+    yaw_neutral, turn_neutral = choose_grasp_yaw(handle)
+    assert turn == turn_neutral
+    assert abs(np.sin(yaw - yaw_neutral)) < 1e-9
+
+
+@given(st.floats(-np.pi, np.pi), st.floats(-0.6, 0.6), st.floats(-0.6, 0.6))
+def test_limited_wrist_fixed_side_grasp_never_flips(handle, az_cup, az_saucer):
+    yaw, turn, complete = plan_grasp(handle, az_cup, az_saucer, np.pi / 2 - 0.15, fixed_side=True)
+    assert abs(geo.wrap_angle(yaw - handle)) <= MAX_GRASP_SKEW_RAD + 1e-9  # the handle on the same side, skewed at most
+    if complete:
+        assert np.cos(handle + turn - np.pi / 2) == pytest.approx(1.0)
+
+
 @given(st.floats(-1.5, 1.5), st.floats(-np.pi, np.pi))
 def test_around_angle(beta, heading):
     u = np.array([np.cos(heading), np.sin(heading)])

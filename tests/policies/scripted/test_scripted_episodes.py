@@ -7,10 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from core import geometry as geo
 from core.config import load_config, resolve
 from core.registry import default_registry
 from core.runtime.episode import Episode, EpisodeSettings
 from core.runtime.run import build_parts
+from core.umi import tcp_heading
 from policies.scripted.push import ARRIVED_M
 from tasks.cup_rearrangement import scene as cup_scene
 
@@ -36,6 +38,23 @@ def test_cup_episode_succeeds():
     assert result.success and result.survived
     assert phases(parts) == ["pick", "lift", "carry", "done"]
     assert result.position_error < 0.005  # m: the hand tracks the expert's 0.25 m/s moves closely
+
+
+def test_fixed_side_cup_demonstration_ends_at_wrist_yaw_plus_90():
+    starts = []
+
+    def first_handle(ep, parts):
+        if not starts:
+            starts.append(cup_scene.handle_yaw(parts.task.privileged_state(ep.model, ep.data)["cup_pose"][:3, :3]))
+
+    for seed in (0, 3):  # scenes where the default rule (cup_umi_gripper_decoys.toml) ends at yaw -90 deg
+        starts.clear()
+        result, parts, ep = run("cup_umi_gripper_decoys_fixed_side.toml", seed=seed, hook=first_handle)
+        assert result.success
+        assert phases(parts) == ["pick", "lift", "carry", "done"]
+        assert abs(geo.wrap_angle(starts[0] - np.pi / 2)) > np.radians(15)  # the cup had to be turned
+        yaw = tcp_heading(ep.true_T_task_tcp()[:3, :3])
+        assert np.degrees(abs(geo.wrap_angle(yaw - np.pi / 2))) < 8.0
 
 
 def test_cup_expert_regrasps_a_cup_knocked_out_of_the_hand():
