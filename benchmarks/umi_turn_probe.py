@@ -30,6 +30,7 @@ import torch
 from umi_encoder_probe import probe  # the same MLP probe (run from the repository root)
 
 from core import geometry as geo
+from core.umi import tcp_heading
 from policies.umi_diffusion.dataset import UmiDataset, make_sample, open_dataset
 from policies.umi_diffusion.loader import load_model
 from policies.umi_diffusion.spec import PolicySpec
@@ -74,10 +75,9 @@ def turn_targets(ds: UmiDataset, frames: list[int]) -> tuple[np.ndarray, np.ndar
     turn, side = [], []
     for i in frames:
         handle = handle_yaw(ds.object_poses["cup_pose"][i][:3, :3])
-        tcp_x = ds.T_task_tcp[i][:3, 0]
         turn.append(HANDLE_TARGET_YAW - handle)
-        # the handle along the TCP's -y or +y (the fingers close along x)
-        side.append(np.sign(np.sin(handle - np.arctan2(tcp_x[1], tcp_x[0]))))
+        # the handle where the gripper faces (+1) or behind it (-1); the fingers close across it
+        side.append(np.sign(np.cos(handle - tcp_heading(ds.T_task_tcp[i][:3, :3]))))
     turn = np.array(turn)
     return np.stack([np.cos(turn), np.sin(turn)], axis=1), np.array(side)
 

@@ -89,10 +89,10 @@ def plan_grasp(
     neutral; neutral is the yaw pointing from the robot's base towards the cup (``az_cup``) or
     the saucer (``az_saucer``). The wrist roll is taken as ``TCP yaw - azimuth``.
 
-    Without a limit: :func:`choose_grasp_yaw`, complete. ``fixed_side``: only the grasps with
-    the handle on the same side of the hand (:func:`choose_grasp_yaw`). Otherwise the grasp yaw may be skewed
+    Without a limit: :func:`choose_grasp_yaw`, complete. Otherwise the grasp yaw may be skewed
     by up to :data:`MAX_GRASP_SKEW_RAD` from perpendicular to the handle (the least skew that
-    fits is taken) and the turn may go either way round. When no grasp fits the whole turn,
+    fits is taken) and the turn may go either way round; with ``fixed_side`` the handle stays
+    on the same side of the hand (:func:`choose_grasp_yaw`), only skewed. When no grasp fits the whole turn,
     ``complete`` is False and ``turn`` is the largest part of it the wrist allows with the cup
     turned in place (then put down and grasped again).
     """
