@@ -4,11 +4,9 @@ Reads ``cup_pose``, ``saucer_pose``, ``cup_radius``, ``cup_height``, ``saucer_th
 (task frame, see :mod:`tasks.cup_rearrangement.task`). The TCP points down (UMI TCP z =
 task -z) and the fingers close across the cup, perpendicular to the handle; of the two such
 grasps it takes the one that keeps the wrist's yaw (grasp and final) nearest to the neutral
-top-down pose, so the cup is turned by at most 180 deg, the way chosen. With ``fixed_side``
-(option ``cup_grasp = "fixed_side"``) it always takes the one with the handle on the same side
-of the hand (TCP yaw = the handle's direction): the TCP then always ends at yaw +90 deg, and
-the turn left at any moment is a function of the wrist's yaw alone, where with the two grasps
-it also depends on which side of the hand the handle is (see :func:`choose_grasp_yaw`).
+top-down pose, so the cup is turned by at most 180 deg, the way chosen; option ``cup_grasp =
+"fixed_side"`` always takes the one with the handle on the same side of the hand (see
+:func:`choose_grasp_yaw`).
 
 Phases (each a :class:`~policies.scripted.plan.Plan`, checked against the observed state):
 
@@ -72,7 +70,7 @@ def choose_grasp_yaw(
     |grasp yaw + turn|)`` smallest (the wrist stays near neutral). With ``fixed_side`` it is
     always ``yaw = handle``: the final yaw is then always ``target_handle``, whatever the
     handle's start, and the turn left is ``target_handle`` less the TCP's yaw. (A policy
-    conditioned linearly on the wrist's yaw, as a diffusion U-Net's FiLM layers are, can read
+    conditioned affinely on the wrist's yaw, as a diffusion U-Net's FiLM layers are, can read
     that; with both grasps the turn left flips with the side of the hand the handle is on.)
     """
     turn = geo.wrap_angle(target_handle - handle)
