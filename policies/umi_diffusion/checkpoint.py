@@ -45,7 +45,8 @@ class RawCheckpoint:
     ``cfg_raw``: the config as saved (plain dicts/lists, interpolations unresolved);
     ``cfg``: resolved (unresolvable values are markers that raise on use, see
     :func:`~.interpolation.cfg_get`); ``state_dicts``: name -> parameter name -> CPU tensor
-    (memory-mapped); ``pickle_keys``: the names under ``pickles`` (their bytes are not kept).
+    (memory-mapped); ``pickle_keys``: the names under ``pickles``; ``pickles``: their raw bytes,
+    never unpickled (``None`` when the file's ``pickles`` is not a map of names to bytes).
     """
 
     path: Path
@@ -53,6 +54,7 @@ class RawCheckpoint:
     cfg: dict
     state_dicts: dict[str, dict[str, torch.Tensor]]
     pickle_keys: list[str] = field(default_factory=list)
+    pickles: dict[str, bytes] | None = None
 
     def get(self, dotted: str, default: Any = ...) -> Any:
         """A resolved config value, ``"task.obs_down_sample_steps"``; errors name the key."""
@@ -204,4 +206,5 @@ def read_checkpoint(path: str | os.PathLike) -> RawCheckpoint:
         cfg=resolve_config(cfg_raw),
         state_dicts=models,
         pickle_keys=sorted(str(k) for k in pickles) if isinstance(pickles, dict) else [],
+        pickles=dict(pickles) if isinstance(pickles, dict) and all(isinstance(v, bytes) for v in pickles.values()) else None,
     )

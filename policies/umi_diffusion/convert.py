@@ -25,7 +25,7 @@ from pathlib import Path
 import torch
 
 from core.errors import CheckpointError
-from policies.umi_diffusion.checkpoint import load_torch_zip, read_checkpoint
+from policies.umi_diffusion.checkpoint import read_checkpoint
 from policies.umi_diffusion.checkpoint_writer import write_umi_checkpoint
 from policies.umi_diffusion.loader import CONVERTED_FORMAT, SPEC_FILE, WEIGHTS_FILE, load_weights
 from policies.umi_diffusion.model import UmiDiffusionModel
@@ -102,10 +102,11 @@ def slim(in_ckpt: str | os.PathLike, out_ckpt: str | os.PathLike) -> Path:
     with torch.device("meta"):
         model = UmiDiffusionModel(spec)
     load_weights(model, ckpt.state_dicts[spec.weights], str(in_ckpt), assign=True)
-    pickles = load_torch_zip(in_ckpt).get("pickles", {})
-    if not isinstance(pickles, dict) or not all(isinstance(v, bytes) for v in pickles.values()):
+    if ckpt.pickles is None:
         raise CheckpointError(f"{in_ckpt}: 'pickles' must map names to bytes, as UMI writes them")
-    return write_umi_checkpoint(out_ckpt, OmegaConf.create(ckpt.cfg_raw), {spec.weights: slim_weights(model)}, pickles)
+    return write_umi_checkpoint(
+        out_ckpt, OmegaConf.create(ckpt.cfg_raw), {spec.weights: slim_weights(model)}, ckpt.pickles
+    )
 
 
 def info(path: str | os.PathLike) -> dict:

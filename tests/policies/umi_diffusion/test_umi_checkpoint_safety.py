@@ -13,6 +13,7 @@ import torch
 
 from core.errors import CheckpointError
 from policies.umi_diffusion.checkpoint import load_torch_zip, open_torch_zip, read_checkpoint
+from policies.umi_diffusion.convert import slim
 from policies.umi_diffusion.fixtures import fixture_spec, fixture_state_dicts, write_fixture_checkpoint
 from policies.umi_diffusion.safe_pickle import allowed_globals
 
@@ -83,6 +84,23 @@ def test_pickles_payload_is_ignored_not_unpickled(tmp_path):
     ckpt = read_checkpoint(path)
     assert ckpt.pickle_keys == ["global_step"]
     assert not sentinel.exists()
+
+
+def test_slim_copies_the_pickles_as_bytes_without_unpickling_them(tmp_path):
+    sentinel = tmp_path / "pwned"
+    evil_bytes = pickle.dumps(RunsShell(f"touch {sentinel}"))
+    path = write_fixture_checkpoint(tmp_path / "p.ckpt", pickles={"global_step": evil_bytes, "epoch": b"\x80\x02K\x07."})
+    out = read_checkpoint(slim(path, tmp_path / "slim.ckpt"))
+    assert out.pickles == {"global_step": evil_bytes, "epoch": b"\x80\x02K\x07."}
+    assert not sentinel.exists()
+
+
+def test_slim_refuses_pickles_that_are_not_bytes_and_writes_nothing(tmp_path):
+    path = write_fixture_checkpoint(tmp_path / "p.ckpt", pickles={"global_step": 3})
+    assert read_checkpoint(path).pickles is None  # inference does not need them
+    with pytest.raises(CheckpointError, match="'pickles' must map names to bytes"):
+        slim(path, tmp_path / "slim.ckpt")
+    assert not (tmp_path / "slim.ckpt").exists()
 
 
 def test_setting_state_on_a_tensor_is_refused(tmp_path):

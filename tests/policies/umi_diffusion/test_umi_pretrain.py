@@ -374,6 +374,7 @@ def test_policy_slim_writes_what_a_slim_training_writes(dataset, tmp_path, capsy
         got = read_checkpoint(out)
         assert got.cfg_raw == expected.cfg_raw
         assert got.pickle_keys == expected.pickle_keys == ["epoch", "global_step"]
+        assert got.pickles == expected.pickles
         assert list(got.state_dicts) == ["ema_model"]
         sd, want = got.state_dicts["ema_model"], expected.state_dicts["ema_model"]
         assert list(sd) == list(want)
