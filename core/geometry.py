@@ -264,6 +264,28 @@ def relative_transform(T_ref: np.ndarray, T: np.ndarray) -> np.ndarray:
     return invert_transform(T_ref) @ _as_array(T, (4, 4), "transform")
 
 
+def clamp_pose_towards(T_from: np.ndarray, T_to: np.ndarray, max_distance: float, max_angle: float) -> np.ndarray:
+    """``T_to`` ``(4, 4)``, moved back towards ``T_from`` so it lies at most ``max_distance``
+    [m] and ``max_angle`` [rad] away from it.
+
+    The position is pulled back along the straight line between the two, the rotation along
+    the geodesic (``R_from exp(s log(R_from^T R_to))``); each is left alone when within its limit.
+    """
+    T_from = _as_array(T_from, (4, 4), "transform")
+    out = np.array(_as_array(T_to, (4, 4), "transform"), dtype=np.float64)
+    if not (max_distance >= 0.0 and max_angle >= 0.0):
+        raise GeometryError(f"pose limits must be >= 0, got {max_distance} m and {max_angle} rad")
+    step = out[:3, 3] - T_from[:3, 3]
+    distance = float(np.linalg.norm(step))
+    if distance > max_distance:
+        out[:3, 3] = T_from[:3, 3] + step * (max_distance / distance)
+    turn = matrix_to_rotvec(T_from[:3, :3].T @ out[:3, :3])
+    angle = float(np.linalg.norm(turn))
+    if angle > max_angle:
+        out[:3, :3] = T_from[:3, :3] @ rotvec_to_matrix(turn * (max_angle / angle))
+    return out
+
+
 def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Apply ``T (..., 4, 4)`` to points ``(..., 3)``."""
     T = _as_array(T, (4, 4), "transform")

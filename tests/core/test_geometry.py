@@ -557,3 +557,48 @@ def test_wrap_angle(a):
     w = geo.wrap_angle(a)
     assert -np.pi <= w < np.pi
     assert np.cos(w) == pytest.approx(np.cos(a), abs=1e-9) and np.sin(w) == pytest.approx(np.sin(a), abs=1e-9)
+
+
+# --- clamp_pose_towards -------------------------------------------------------------------
+
+limits = st.tuples(st.floats(0.0, 3.0), st.floats(0.0, math.pi))
+
+
+@PROP
+@given(transforms, transforms, limits)
+def test_clamp_pose_towards_stays_within_both_limits_on_the_straight_path(T_from, T_to, lim):
+    max_distance, max_angle = lim
+    out = geo.clamp_pose_towards(T_from, T_to, max_distance, max_angle)
+    assert geo.is_rigid(out)
+    d_to = T_to[:3, 3] - T_from[:3, 3]
+    d_out = out[:3, 3] - T_from[:3, 3]
+    assert np.linalg.norm(d_out) <= max_distance + 1e-9
+    assert np.linalg.norm(d_out) == pytest.approx(min(np.linalg.norm(d_to), max_distance), abs=1e-9)
+    # on the segment from T_from to T_to: parallel to it, same direction
+    assert np.linalg.norm(np.cross(d_out, d_to)) <= 1e-9 * max(1.0, np.linalg.norm(d_to))
+    assert float(d_out @ d_to) >= -1e-12
+    # rotation: scipy's geodesic angles, from T_from to the result and from the result on to T_to
+    angle = lambda A, B: Rotation.from_matrix(A.T @ B).magnitude()  # noqa: E731
+    full = angle(T_from[:3, :3], T_to[:3, :3])
+    if abs(full - math.pi) < 1e-6:
+        return  # the geodesic at pi is not unique
+    got = angle(T_from[:3, :3], out[:3, :3])
+    assert got == pytest.approx(min(full, max_angle), abs=1e-7)
+    assert got + angle(out[:3, :3], T_to[:3, :3]) == pytest.approx(full, abs=1e-7)
+
+
+@PROP
+@given(transforms, translations, rotvecs)
+def test_clamp_pose_towards_leaves_a_near_target_untouched(T_from, dp, rv):
+    T_to = T_from @ geo.make_transform(geo.rotvec_to_matrix(rv * 0.5), dp * 0.1)
+    out = geo.clamp_pose_towards(T_from, T_to, 10.0, math.pi)
+    np.testing.assert_allclose(out, T_to, atol=1e-12)
+
+
+def test_clamp_pose_towards_by_hand():
+    T_to = geo.make_transform(geo.rotvec_to_matrix(np.array([0.0, 0.0, 1.0])), np.array([0.1, 0.0, 0.0]))
+    out = geo.clamp_pose_towards(np.eye(4), T_to, 0.02, 0.2)
+    np.testing.assert_allclose(out[:3, 3], [0.02, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(geo.matrix_to_rotvec(out[:3, :3]), [0.0, 0.0, 0.2], atol=1e-12)
+    with pytest.raises(GeometryError, match="must be >= 0"):
+        geo.clamp_pose_towards(np.eye(4), T_to, -0.01, 0.2)

@@ -35,6 +35,16 @@ class IKOptions(BaseModel):
     velocity_scale: float = Field(
         1.0, gt=0.0, le=1.0, description="fraction of the model's joint velocity limits the targets may use"
     )
+    max_tcp_error_m: float | None = Field(
+        None, gt=0.0,
+        description="largest distance [m] the TCP target may lie from the measured TCP; farther targets are "
+        "pulled back towards it, so pressing on an obstacle pushes with at most the servo's force at this "
+        "error; None: no limit",
+    )
+    max_tcp_error_rad: float = Field(
+        0.35, gt=0.0,
+        description="with max_tcp_error_m set: the largest angle [rad] between the TCP target and the measured TCP",
+    )
     acceleration_limit: float | None = Field(
         None, gt=0.0,
         description="largest joint target acceleration [rad/s²], braking so it does not overshoot "

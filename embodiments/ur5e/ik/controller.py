@@ -12,6 +12,10 @@ Each step at ``rate_hz`` (50 Hz default, up to 125 Hz for a UR servo loop):
 3. :class:`~embodiments.ur5e.ik.solver.DLSSolver` iterates from the previous joint target (not
    the measured ``q``: the targets form a smooth sequence the servo follows), at most
    ``velocity_scale * velocity_limit / rate_hz`` per joint and step, clipped into the limits.
+   With ``max_tcp_error_m`` set, the target is first pulled back to at most that distance
+   (and ``max_tcp_error_rad``) from the measured TCP (``state.T_base_tcp``,
+   :func:`core.geometry.clamp_pose_towards`): blocked by an obstacle, the arm presses with the
+   servo's force at that error, not with all its effort.
 4. With ``acceleration_limit`` set, :class:`~embodiments.ur5e.ik.acceleration.AccelerationLimiter`
    moves the command towards that solution no faster than the limit allows (and holding
    restarts it at rest).
@@ -79,6 +83,10 @@ class IKController(Controller):
                 self._limiter.reset(self._q)
             return JointCommand(state.t, self._q.copy(), self._zeros.copy(), self._zeros.copy(), self._gripper, hold=True)
         T_base_target = self._T_base_task(odometry.T_task_base) @ preview.T_task_tcp[0]
+        if self.options.max_tcp_error_m is not None:
+            T_base_target = geo.clamp_pose_towards(
+                state.T_base_tcp, T_base_target, self.options.max_tcp_error_m, self.options.max_tcp_error_rad
+            )
         result = self.solver.solve(self._q, T_base_target, max_delta=self._max_delta)
         q = result.q
         if self._limiter is not None:

@@ -79,3 +79,13 @@ def test_holds_home_without_gravity_compensation():
     _, pos, _ = run(UR5e(UR5eOptions(gravity_compensation=False)), IKOptions(), 2.0, lambda T0, t: T0)
     assert 1e-3 < pos[-1] < 0.025
     assert np.ptp(pos[-100:]) < 1e-4, "settled: no oscillation over the last 0.5 s"
+
+
+def test_the_tcp_error_limit_leaves_free_motion_tracking_as_it_was():
+    """A 1 cm limit on the target's distance from the measured TCP: the moving target is
+    tracked as closely as without it (it never lags 1 cm, so the limit never acts)."""
+    t, pos, rot = run(UR5e(), IKOptions(max_tcp_error_m=0.01), 6.0, moving_target)
+    _, pos_free, _ = run(UR5e(), IKOptions(), 6.0, moving_target)
+    steady = t > 1.0
+    assert pos[steady].max() < 3e-3 and np.rad2deg(rot[steady].max()) < 0.5
+    np.testing.assert_allclose(pos, pos_free, atol=1e-9)

@@ -132,3 +132,34 @@ def test_the_acceleration_limit_bounds_joint_acceleration_and_still_reaches_the_
             assert dv[0] > 10 * 4.0 / 50.0
         else:
             assert max(dv) <= limit / 50.0 + 1e-9
+
+
+def test_a_blocked_arm_commands_at_most_max_tcp_error_past_where_it_is(ur5e):
+    """The measured TCP stays put (an obstacle), the target is 5 cm and 0.5 rad beyond it:
+    without the limit the joint target runs all the way there; with max_tcp_error_m = 1 cm
+    (0.2 rad) the commanded TCP stays within 1 cm / 0.2 rad of the measured one, on the way."""
+    odo = OdometryReading(0.0, np.eye(4), True)
+    blocked = ur.HOME_Q
+    for limit in (None, 0.01):
+        controller = IKController(
+            ur5e.arm_kinematics(), IKOptions(max_tcp_error_m=limit, max_tcp_error_rad=0.2), ur5e.gripper_range
+        )
+        state = state_at(controller, blocked)
+        T_goal = state.T_base_tcp @ geo.make_transform(geo.rotvec_to_matrix(np.array([0.0, 0.5, 0.0])), np.array([0.0, 0.0, 0.05]))
+        controller.reset(state)
+        for k in range(50):
+            cmd = controller.step(state_at(controller, blocked, t=k / 50.0), odo, preview(T_goal, t=k / 50.0))
+        T_cmd = controller.solver.forward(cmd.position)
+        distance = np.linalg.norm(T_cmd[:3, 3] - state.T_base_tcp[:3, 3])
+        angle = geo.geodesic_angle(T_cmd[:3, :3], state.T_base_tcp[:3, :3])
+        if limit is None:
+            assert distance == pytest.approx(0.05, abs=1e-3) and angle == pytest.approx(0.5, abs=1e-3)
+        else:
+            assert distance == pytest.approx(0.01, abs=1e-4) and angle == pytest.approx(0.2, abs=1e-3)
+            towards = (T_cmd[:3, 3] - state.T_base_tcp[:3, 3]) @ (T_goal[:3, 3] - state.T_base_tcp[:3, 3])
+            assert towards / (distance * 0.05) > 0.999
+
+
+def test_max_tcp_error_needs_a_positive_length():
+    with pytest.raises(ValueError, match="max_tcp_error_m"):
+        IKOptions(max_tcp_error_m=0.0)
