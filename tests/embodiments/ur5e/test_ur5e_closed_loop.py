@@ -22,9 +22,10 @@ def moving_target(T0: np.ndarray, t: float) -> np.ndarray:
     return geo.make_transform(R, p)
 
 
-def run(embodiment, options, duration, target_fn, integrator=None):
-    """Simulate; returns (times, TCP position errors [m], rotation errors [rad]) in the task frame."""
-    task = PedestalScene()
+def run(embodiment, options, duration, target_fn, integrator=None, task=None, on_step=None):
+    """Simulate (in ``task``, default the bare pedestal; ``on_step(model, data)`` after every
+    physics step); returns (times, TCP position errors [m], rotation errors [rad]) in the task frame."""
+    task = PedestalScene() if task is None else task
     model, data = compile_scene(task, embodiment)
     assert model.opt.timestep == pytest.approx(0.005)
     if integrator is not None:
@@ -48,6 +49,8 @@ def run(embodiment, options, duration, target_fn, integrator=None):
             act.set_command(ctrl.step(state, odometry, pv))
         act.apply()
         mujoco.mj_step(model, data)
+        if on_step is not None:
+            on_step(model, data)
         T_task_tcp = odometry.T_task_base @ act.read_state(data.time).T_base_tcp
         T_goal = target_fn(T0, data.time)
         times.append(data.time)
@@ -89,3 +92,60 @@ def test_the_tcp_error_limit_leaves_free_motion_tracking_as_it_was():
     steady = t > 1.0
     assert pos[steady].max() < 3e-3 and np.rad2deg(rot[steady].max()) < 0.5
     np.testing.assert_allclose(pos, pos_free, atol=1e-9)
+
+
+class BlockScene(PedestalScene):
+    """The pedestal scene with a fixed 20 cm block whose top face is 2 cm below the TCP at home."""
+
+    TOP_BELOW_HOME_TCP = 0.02  # m
+
+    def __init__(self, T_task_tcp_home: np.ndarray) -> None:
+        super().__init__()
+        self.top = T_task_tcp_home[:3, 3] - np.array([0.0, 0.0, self.TOP_BELOW_HOME_TCP])
+
+    def build_scene(self) -> mujoco.MjSpec:
+        spec = super().build_scene()
+        spec.worldbody.add_geom(
+            name="block", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.1, 0.1, 0.05], pos=self.top - np.array([0.0, 0.0, 0.05])
+        )
+        return spec
+
+
+def test_the_tcp_error_limit_bounds_the_force_of_a_blocked_arm(capsys):
+    """The target goes 5 cm straight down from home, 3 cm into a block: the stiff servo alone
+    walks its joint target into the block and presses with about 90 N; with
+    ``max_tcp_error_m = 0.005`` the target stays 5 mm past the touching TCP and the force
+    drops by more than a factor of 4 (to about 17 N, the servo's stiffness at that error)."""
+    embodiment = UR5e()
+    model, data = compile_scene(PedestalScene(), embodiment)
+    act = embodiment.make_actuator(model, data)
+    act.set_joint_positions(embodiment.default_joint_positions(), 0.04)
+    T_home = PedestalScene().robot_placement(embodiment) @ act.read_state(0.0).T_base_tcp
+    task = BlockScene(T_home)
+
+    def down(T0, t):
+        return geo.make_transform(T0[:3, :3], T0[:3, 3] - np.array([0.0, 0.0, min(0.05, 0.05 * t)]))
+
+    forces = {}
+    for limit in (None, 0.005):
+        samples = []
+
+        def on_step(model, data, samples=samples):
+            if data.time < 2.0:
+                return
+            block = model.geom("block").id
+            wrench = np.zeros(6)
+            total = 0.0
+            for i, contact in enumerate(data.contact[: data.ncon]):
+                if block in (contact.geom1, contact.geom2):
+                    mujoco.mj_contactForce(model, data, i, wrench)
+                    total += wrench[0]  # normal force [N]
+            samples.append(total)
+
+        run(embodiment, IKOptions(max_tcp_error_m=limit), 3.0, down, task=task, on_step=on_step)
+        forces[limit] = float(np.mean(samples))
+    with capsys.disabled():
+        print(f"\n[ur5e ik, TCP 3 cm into a block] contact force without a limit {forces[None]:.0f} N, "
+              f"with max_tcp_error_m = 5 mm {forces[0.005]:.0f} N")
+    assert forces[None] > 60.0
+    assert 1.0 < forces[0.005] < forces[None] / 4.0
