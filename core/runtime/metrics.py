@@ -16,6 +16,23 @@ import numpy as np
 from core import geometry as geo
 
 
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval ``(low, high)`` of a success rate: ``successes`` of ``n`` trials,
+    ``z`` standard normal quantile (1.96: 95 %). Unlike ``p +- z sqrt(p (1 - p) / n)`` it stays
+    inside [0, 1] and is not empty at 0 or ``n`` successes; ``(nan, nan)`` for ``n = 0``."""
+    if n < 0 or not 0 <= successes <= n:
+        raise ValueError(f"need 0 <= successes <= n, got {successes} of {n}")
+    if n == 0:
+        return float("nan"), float("nan")
+    p = successes / n
+    z2 = z * z
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = z * np.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    low = 0.0 if successes == 0 else max(0.0, centre - half)  # exact at the ends, not round-off away
+    high = 1.0 if successes == n else min(1.0, centre + half)
+    return float(low), float(high)
+
+
 def _nanmean(values: list[float]) -> float:
     """Mean ignoring NaN; NaN (without a warning) when nothing is left."""
     a = np.asarray(values, dtype=np.float64)
@@ -86,6 +103,11 @@ class RunSummary:
     @property
     def success_rate(self) -> float:
         return float(np.mean([r.success for r in self.results])) if self.results else float("nan")
+
+    @property
+    def success_interval(self) -> tuple[float, float]:
+        """95 % Wilson interval of the success rate (:func:`wilson_interval`)."""
+        return wilson_interval(sum(r.success for r in self.results), len(self.results))
 
     @property
     def survival_rate(self) -> float:

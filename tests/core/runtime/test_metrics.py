@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from core import geometry as geo
-from core.runtime.metrics import EpisodeResult, RunSummary, TrackingMetrics
+from core.runtime.metrics import EpisodeResult, RunSummary, TrackingMetrics, wilson_interval
 
 
 def pose(rotvec=(0.0, 0.0, 0.0), p=(0.0, 0.0, 0.0)) -> np.ndarray:
@@ -162,3 +162,28 @@ def test_policy_faults_count_episodes_per_reason_once_each():
     assert summary.policy_faults() == {"policy raised ValueError: bad": 2, "policy output rejected: NaN": 1}
     assert summary.policy_fault_episodes == 2
     assert RunSummary([result(0, 0.0, 0.0)]).policy_faults() == {}
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 400).flatmap(lambda n: st.tuples(st.integers(0, n), st.just(n))))
+def test_the_success_interval_is_scipys_wilson_interval(kn):
+    """Cross-check against scipy's binomial test (an independent implementation)."""
+    from scipy.stats import binomtest
+
+    k, n = kn
+    low, high = wilson_interval(k, n)
+    ref = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+    assert low == pytest.approx(ref.low, abs=2e-4) and high == pytest.approx(ref.high, abs=2e-4)
+    assert 0.0 <= low <= k / n <= high <= 1.0
+
+
+def test_the_success_interval_by_hand_and_of_a_summary():
+    # 21 of 50: p = 0.42, centre (p + z²/2n) / (1 + z²/n) = 0.4257, half width 0.1320
+    low, high = wilson_interval(21, 50)
+    assert (round(low, 3), round(high, 3)) == (0.294, 0.558)
+    assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(0, 10)[1] > 0.25  # not empty at 0 of 10
+    summary = RunSummary([result(k, 0.01, 0.01, success=k < 21) for k in range(50)])
+    assert summary.success_interval == pytest.approx((low, high))
+    assert all(math.isnan(x) for x in wilson_interval(0, 0))
+    with pytest.raises(ValueError, match="successes <= n"):
+        wilson_interval(5, 4)

@@ -49,6 +49,9 @@ def test_zero_shot_prints_the_reasons_and_writes_them_to_the_csv(tmp_path, capsy
     assert "umi_gripper failures: " in printed and "cup not centred on the saucer 1" in printed
     (row,) = csv.DictReader(out_csv.open())
     assert row["embodiment"] == "umi_gripper" and float(row["success_rate"]) == 0.0
+    # 0 of 1: the 95 % Wilson interval is 0-79 %
+    assert float(row["success_ci_low"]) == 0.0 and round(float(row["success_ci_high"]), 3) == 0.793
+    assert "0-79" in printed
     assert row["policy_fault_episodes"] == "0" and row["policy_faults"] == ""
     assert "policy faults in" not in printed
     assert "cup not centred on the saucer: 1" in row["failure_reasons"]
