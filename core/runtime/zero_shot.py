@@ -81,8 +81,8 @@ def table(rows: list[dict[str, object]], title: str) -> Table:
         low, high = r.get("success_ci_low"), r.get("success_ci_high")
         interval = "-" if low is None or high is None else f"{100 * low:.0f}-{100 * high:.0f}"
         t.add_row(str(r["embodiment"]), str(r["controller"]), str(r["episodes"]), f"{100 * r['success_rate']:.1f}",
-                  interval, f"{100 * r['survival_rate']:.1f}", f"{r['position_error_cm']:.2f}", f"{r['orientation_error_deg']:.2f}",
-                  str(r.get("policy_fault_episodes", 0)))  # fmt: skip
+                  interval, f"{100 * r['survival_rate']:.1f}", f"{r['position_error_cm']:.2f}",
+                  f"{r['orientation_error_deg']:.2f}", str(r.get("policy_fault_episodes", 0)))  # fmt: skip
     return t
 
 

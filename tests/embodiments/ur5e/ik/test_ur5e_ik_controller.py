@@ -145,7 +145,8 @@ def test_a_blocked_arm_commands_at_most_max_tcp_error_past_where_it_is(ur5e):
             ur5e.arm_kinematics(), IKOptions(max_tcp_error_m=limit, max_tcp_error_rad=0.2), ur5e.gripper_range
         )
         state = state_at(controller, blocked)
-        T_goal = state.T_base_tcp @ geo.make_transform(geo.rotvec_to_matrix(np.array([0.0, 0.5, 0.0])), np.array([0.0, 0.0, 0.05]))
+        turn = geo.rotvec_to_matrix(np.array([0.0, 0.5, 0.0]))
+        T_goal = state.T_base_tcp @ geo.make_transform(turn, np.array([0.0, 0.0, 0.05]))
         controller.reset(state)
         for k in range(50):
             cmd = controller.step(state_at(controller, blocked, t=k / 50.0), odo, preview(T_goal, t=k / 50.0))
