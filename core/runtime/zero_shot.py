@@ -56,10 +56,11 @@ def zero_shot(config_path: Path, embodiments: tuple[str, ...], episodes: int | N
             console.print(episode_line(name, k, n, result))
 
         summary = run_episodes(resolved, n, progress, out)
+        ci_low, ci_high = summary.success_interval
         rows.append({
             "embodiment": name, "status": "ran", "controller": resolved.controller.entry.name, "episodes": n,
             "success_rate": summary.success_rate, "survival_rate": summary.survival_rate,
-            "success_ci_low": summary.success_interval[0], "success_ci_high": summary.success_interval[1],
+            "success_ci_low": ci_low, "success_ci_high": ci_high,
             "position_error_cm": 100 * summary.position_error,
             "orientation_error_deg": float(np.degrees(summary.orientation_error)),
             "failure_reasons": summary.failure_reasons(),
