@@ -39,6 +39,7 @@ from core.errors import CompatibilityError, ConfigError, UnknownPluginError
 from core.registry import BuildContext, PluginEntry, Registry
 from core.runtime.safety import SafetyConfig
 from core.toml_file import read_toml
+from core.trajectory import Interpolation
 
 
 class PluginChoice(BaseModel):
@@ -60,6 +61,10 @@ class RunSection(BaseModel):
     log_images: bool = Field(True, description="put camera frames into the MCAP log")
     episode_length_s: float | None = Field(None, gt=0, description="override the task's episode length [s]")
     smoothing_window_s: float = Field(0.1, ge=0, description="trajectory merge cross-fade [s] (push: 0.3)")
+    trajectory_interpolation: Interpolation = Field(
+        "linear", description="how the tracked trajectory runs between waypoints: 'linear' (UMI's interpolator) or "
+        "'pchip' (positions and widths on a monotone cubic spline: no velocity steps at the waypoints)"
+    )
     policy_latency_s: float = Field(0.0, ge=0, description="simulated policy inference time [s]")
     start_at_ready_pose: bool = Field(
         False, description="move the TCP to the task's ready pose before the policy starts (a policy trained on "

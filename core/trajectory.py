@@ -7,13 +7,22 @@ A :class:`Trajectory` is ``N`` waypoints of the TCP in one named frame:
 * ``quats`` ``(N, 4)`` unit quaternions, **wxyz**;
 * ``gripper`` ``(N,)`` gripper width [m].
 
-Sampling is vectorised: positions and widths are lerped, rotations slerped, and times outside
-``[times[0], times[-1]]`` hold the first / last waypoint.
+Sampling is vectorised, and times outside ``[times[0], times[-1]]`` hold the first / last
+waypoint. Between waypoints, ``interpolation`` says how:
+
+* ``"linear"`` (UMI's own interpolator): positions and widths lerped, rotations slerped; the
+  velocity steps at every waypoint;
+* ``"pchip"``: positions (each axis) and widths through a monotone cubic Hermite spline
+  (Fritsch-Carlson tangents, as ``scipy.interpolate.PchipInterpolator``), so the velocity is
+  continuous at the waypoints and no axis overshoots its neighbouring waypoints (a width never
+  leaves the commanded range); rotations are slerped as in ``"linear"``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
+from typing import Literal
 
 import numpy as np
 
@@ -24,19 +33,35 @@ from core.values import PreviewTargets
 #: Largest deviation of a quaternion norm from 1 that is silently renormalised.
 UNIT_QUAT_TOLERANCE = 1e-3
 
+#: How a trajectory is sampled between its waypoints (see the module docstring).
+Interpolation = Literal["linear", "pchip"]
+INTERPOLATIONS: tuple[str, ...] = ("linear", "pchip")
+
+
+
+def check_interpolation(interpolation: str) -> None:
+    """Raise :class:`~core.errors.TrajectoryError` unless ``interpolation`` is one of :data:`INTERPOLATIONS`."""
+    if interpolation not in INTERPOLATIONS:
+        raise TrajectoryError(
+            f"unknown trajectory interpolation {interpolation!r}; choose one of {', '.join(INTERPOLATIONS)}"
+        )
+
+
 #: Merge knots closer than this [s] to the previous knot are dropped (round-off duplicates).
 _KNOT_EPS = 1e-9
 
 
 @dataclass(frozen=True)
 class Trajectory:
-    """Timestamped TCP waypoints in ``frame`` (``"task"`` or ``"tcp"``: relative to the TCP)."""
+    """Timestamped TCP waypoints in ``frame`` (``"task"`` or ``"tcp"``: relative to the TCP),
+    sampled between them by ``interpolation``."""
 
     times: np.ndarray
     positions: np.ndarray
     quats: np.ndarray
     gripper: np.ndarray
     frame: str = "task"
+    interpolation: Interpolation = "linear"
 
     def __post_init__(self) -> None:
         times = np.asarray(self.times, dtype=np.float64).reshape(-1)
@@ -46,6 +71,7 @@ class Trajectory:
         gripper = np.asarray(self.gripper, dtype=np.float64).reshape(-1)
         if n == 0:
             raise TrajectoryError("a trajectory needs at least one waypoint")
+        check_interpolation(self.interpolation)
         for name, arr, shape in (
             ("positions", positions, (n, 3)),
             ("quats", quats, (n, 4)),
@@ -77,10 +103,13 @@ class Trajectory:
     # --- construction -------------------------------------------------------------------
 
     @classmethod
-    def from_transforms(cls, times: np.ndarray, T: np.ndarray, gripper: np.ndarray, frame: str = "task") -> Trajectory:
+    def from_transforms(
+        cls, times: np.ndarray, T: np.ndarray, gripper: np.ndarray, frame: str = "task",
+        interpolation: Interpolation = "linear",
+    ) -> Trajectory:  # fmt: skip
         """Build from ``(N, 4, 4)`` transforms."""
         p, q = geo.transform_to_pose(np.asarray(T))
-        return cls(times, p, q, gripper, frame)
+        return cls(times, p, q, gripper, frame, interpolation)
 
     def __len__(self) -> int:
         return self.times.shape[0]
@@ -110,10 +139,29 @@ class Trajectory:
         i0 = i1 - 1
         t0, t1 = self.times[i0], self.times[i1]
         alpha = (tc - t0) / (t1 - t0)
-        p = self.positions[i0] + alpha[..., None] * (self.positions[i1] - self.positions[i0])
         q = geo.quat_slerp(self.quats[i0], self.quats[i1], alpha)
+        if self.interpolation == "pchip":
+            values = self._values
+            h = (t1 - t0)[..., None]
+            m0, m1 = self._pchip_slopes[i0] * h, self._pchip_slopes[i1] * h
+            s1 = alpha[..., None]
+            s2, s3 = s1 * s1, s1 * s1 * s1
+            v = ((2 * s3 - 3 * s2 + 1) * values[i0] + (s3 - 2 * s2 + s1) * m0
+                 + (3 * s2 - 2 * s3) * values[i1] + (s3 - s2) * m1)  # fmt: skip
+            return v[..., :3], q, v[..., 3]
+        p = self.positions[i0] + alpha[..., None] * (self.positions[i1] - self.positions[i0])
         g = self.gripper[i0] + alpha * (self.gripper[i1] - self.gripper[i0])
         return p, q, g
+
+    @cached_property
+    def _values(self) -> np.ndarray:
+        """Positions and widths side by side, ``(N, 4)``: the components the spline runs through."""
+        return np.concatenate([self.positions, self.gripper[:, None]], axis=1)
+
+    @cached_property
+    def _pchip_slopes(self) -> np.ndarray:
+        """``(N, 4)`` derivatives [unit/s] of :attr:`_values` at the waypoints: Fritsch-Carlson."""
+        return pchip_slopes(self.times, self._values)
 
     def sample_transforms(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         """``(T (..., 4, 4), width (...))`` at times ``t``."""
@@ -128,28 +176,74 @@ class Trajectory:
 
     def in_frame(self, T_new_old: np.ndarray, new_frame: str) -> Trajectory:
         """The same waypoints expressed in another frame: ``T_new = T_new_old @ T_old``."""
-        return Trajectory.from_transforms(self.times, T_new_old @ self.transforms(), self.gripper, new_frame)
+        return Trajectory.from_transforms(self.times, T_new_old @ self.transforms(), self.gripper, new_frame,
+                                          self.interpolation)  # fmt: skip
 
     def resample(self, times: np.ndarray) -> Trajectory:
         """Waypoints at the given (strictly increasing) times."""
         p, q, g = self.sample(times)
-        return Trajectory(times, p, q, g, self.frame)
+        return Trajectory(times, p, q, g, self.frame, self.interpolation)
 
     def after(self, t: float) -> Trajectory | None:
         """Waypoints strictly later than ``t``, or ``None`` if there are none."""
         keep = self.times > t
         if not np.any(keep):
             return None
-        return Trajectory(self.times[keep], self.positions[keep], self.quats[keep], self.gripper[keep], self.frame)
+        return Trajectory(self.times[keep], self.positions[keep], self.quats[keep], self.gripper[keep], self.frame,
+                          self.interpolation)  # fmt: skip
 
     def shifted(self, dt: float) -> Trajectory:
         """The same trajectory ``dt`` seconds later."""
-        return Trajectory(self.times + dt, self.positions, self.quats, self.gripper, self.frame)
+        return Trajectory(self.times + dt, self.positions, self.quats, self.gripper, self.frame, self.interpolation)
+
+    def interpolated(self, interpolation: Interpolation) -> Trajectory:
+        """The same waypoints, sampled by ``interpolation`` between them."""
+        if interpolation == self.interpolation:
+            return self
+        return Trajectory(self.times, self.positions, self.quats, self.gripper, self.frame, interpolation)
 
     @classmethod
     def hold(cls, t: float, T: np.ndarray, gripper: float, frame: str = "task") -> Trajectory:
         """A one-waypoint trajectory that holds pose ``T`` from time ``t`` on."""
         return cls.from_transforms(np.array([t]), np.asarray(T)[None], np.array([gripper]), frame)
+
+
+def pchip_slopes(times: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Derivatives ``(N, D)`` of a monotone cubic Hermite spline through ``values`` ``(N, D)`` at
+    ``times`` ``(N,)`` [s], each column on its own (Fritsch and Carlson, 1980).
+
+    Interior waypoints get the weighted harmonic mean of the two neighbouring secant slopes, or
+    0 where those differ in sign or one is 0 (a local extremum stays one); the end waypoints the
+    one-sided three-point estimate, limited so as not to overshoot. Two waypoints: the secant.
+    The same slopes as ``scipy.interpolate.PchipInterpolator``.
+    """
+    times = np.asarray(times, dtype=np.float64)
+    values = np.asarray(values, dtype=np.float64)
+    n = times.shape[0]
+    if n < 2:
+        return np.zeros_like(values)
+    h = np.diff(times)[:, None]
+    delta = np.diff(values, axis=0) / h
+    if n == 2:
+        return np.repeat(delta, 2, axis=0)
+    slopes = np.zeros_like(values)
+    w1 = 2.0 * h[1:] + h[:-1]
+    w2 = h[1:] + 2.0 * h[:-1]
+    d0, d1 = delta[:-1], delta[1:]
+    same_sign = (np.sign(d0) * np.sign(d1)) > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        harmonic = (w1 + w2) / (w1 / d0 + w2 / d1)
+    slopes[1:-1] = np.where(same_sign, harmonic, 0.0)
+    slopes[0] = _pchip_end_slope(h[0], h[1], delta[0], delta[1])
+    slopes[-1] = _pchip_end_slope(h[-1], h[-2], delta[-1], delta[-2])
+    return slopes
+
+
+def _pchip_end_slope(h0: np.ndarray, h1: np.ndarray, d0: np.ndarray, d1: np.ndarray) -> np.ndarray:
+    """End slope of :func:`pchip_slopes`: the three-point estimate, kept from overshooting."""
+    m = ((2.0 * h0 + h1) * d0 - h0 * d1) / (h0 + h1)
+    m = np.where(np.sign(m) != np.sign(d0), 0.0, m)
+    return np.where((np.sign(d0) != np.sign(d1)) & (np.abs(m) > np.abs(3.0 * d0)), 3.0 * d0, m)
 
 
 class TrajectoryBuffer:
@@ -169,12 +263,19 @@ class TrajectoryBuffer:
     merged trajectory samples exactly like the new one (its knot at ``now + w`` lies on the new
     trajectory, so a sparse new trajectory is not smeared out to its first future waypoint).
     With ``w = 0`` the knots are ``now`` and the new waypoints after it.
+
+    Everything the buffer holds is sampled by its ``interpolation`` (the new trajectories are
+    taken with it, whatever they carried). With ``"pchip"`` the merged trajectory samples like
+    the new one from its second waypoint after ``now + w`` on (a spline's slope at a waypoint
+    depends on its neighbours).
     """
 
-    def __init__(self, smoothing_window: float = 0.1) -> None:
+    def __init__(self, smoothing_window: float = 0.1, interpolation: Interpolation = "linear") -> None:
         if smoothing_window < 0.0:
             raise TrajectoryError(f"smoothing_window must be >= 0 s, got {smoothing_window}")
+        check_interpolation(interpolation)
         self.smoothing_window = float(smoothing_window)
+        self.interpolation: Interpolation = interpolation
         self.current: Trajectory | None = None
 
     def reset(self) -> None:
@@ -186,6 +287,7 @@ class TrajectoryBuffer:
             raise TrajectoryError(
                 f"the buffer holds task-frame trajectories, got frame {new.frame!r}; convert it with Trajectory.in_frame first"
             )
+        new = new.interpolated(self.interpolation)
         old = self.current
         if old is None:
             self.current = new
@@ -216,6 +318,7 @@ class TrajectoryBuffer:
             np.concatenate([p_now[None], p]),
             np.concatenate([q_now[None], q]),
             np.concatenate([[g_now], g]),
+            interpolation=self.interpolation,
         )
         self.current = merged
         return merged

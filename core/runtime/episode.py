@@ -38,7 +38,7 @@ from core.runtime.metrics import EpisodeResult, TrackingMetrics
 from core.runtime.safety import SafetyConfig, SafetyLayer
 from core.sim.cameras import CameraRig
 from core.sim.scene import compile_scene
-from core.trajectory import Trajectory, TrajectoryBuffer
+from core.trajectory import Interpolation, Trajectory, TrajectoryBuffer
 from core.values import CameraFrame, Observation
 
 #: a camera frame is logged at most this often [s] (the policy may render more often)
@@ -52,6 +52,7 @@ class EpisodeSettings:
     seed: int = 0
     episode_length_s: float | None = None
     smoothing_window_s: float = 0.1
+    trajectory_interpolation: Interpolation = "linear"
     policy_latency_s: float = 0.0
     log_path: Path | None = None
     log_images: bool = True
@@ -78,7 +79,7 @@ class Episode:
         self.model, self.data = compile_scene(parts.task, parts.embodiment)
         self.actuator = parts.embodiment.make_actuator(self.model, self.data)
         self.clock = SimClock(self.model.opt.timestep)
-        self.buffer = TrajectoryBuffer(settings.smoothing_window_s)
+        self.buffer = TrajectoryBuffer(settings.smoothing_window_s, settings.trajectory_interpolation)
         self.metrics = TrackingMetrics()
         safety = settings.safety or SafetyConfig.model_validate(parts.embodiment.safety_overrides())
         self.safety = SafetyLayer(safety, parts.embodiment)

@@ -63,6 +63,7 @@ def run_episodes(
             seed=seed,
             episode_length_s=cfg.episode_length_s,
             smoothing_window_s=cfg.smoothing_window_s,
+            trajectory_interpolation=cfg.trajectory_interpolation,
             policy_latency_s=cfg.policy_latency_s,
             safety=safety,
             log_path=out / f"episode_{k:03d}.mcap" if cfg.log_mcap else None,

@@ -130,7 +130,9 @@ def collect(config: Path, out: Path, episodes: int, image_size: int = 96, fps: f
             parts = replace(parts, policy=driver)
             safety = SafetyConfig.model_validate({**parts.embodiment.safety_overrides(), **resolved.config.safety})
             episode = Episode(parts, EpisodeSettings(seed=first_seed + k, episode_length_s=cfg.episode_length_s,
-                                                     smoothing_window_s=cfg.smoothing_window_s, safety=safety))
+                                                     smoothing_window_s=cfg.smoothing_window_s,
+                                                     trajectory_interpolation=cfg.trajectory_interpolation,
+                                                     safety=safety))
             recorder = DemoRecorder(episode, image_size, fps, commands=recorder_of_commands)
             episode.step_hooks.append(recorder)
             try:
