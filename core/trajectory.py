@@ -12,10 +12,14 @@ waypoint. Between waypoints, ``interpolation`` says how:
 
 * ``"linear"`` (UMI's own interpolator): positions and widths lerped, rotations slerped; the
   velocity steps at every waypoint;
-* ``"pchip"``: positions (each axis) and widths through a monotone cubic Hermite spline
-  (Fritsch-Carlson tangents, as ``scipy.interpolate.PchipInterpolator``), so the velocity is
-  continuous at the waypoints and no axis overshoots its neighbouring waypoints (a width never
-  leaves the commanded range); rotations are slerped as in ``"linear"``.
+* ``"pchip"``: a monotone cubic Hermite spline (Fritsch-Carlson tangents, as
+  ``scipy.interpolate.PchipInterpolator``) through each axis of the positions, the widths and
+  the accumulated rotation: the rotation vectors of the waypoint-to-waypoint steps (body frame,
+  short arc) summed from the first waypoint, ``r_k``; between waypoints ``i`` and ``i + 1`` the
+  rotation is ``q_i * exp(r(t) - r_i)``, which reaches ``q_{i+1}`` exactly. The velocity is
+  continuous at the waypoints (the angular velocity too, up to the small rotation of one step;
+  exactly for turns about a fixed axis), no axis overshoots its neighbouring waypoints (a width
+  never leaves the commanded range), and a turn at a constant rate is the slerp of ``"linear"``.
 """
 
 from __future__ import annotations
@@ -139,29 +143,34 @@ class Trajectory:
         i0 = i1 - 1
         t0, t1 = self.times[i0], self.times[i1]
         alpha = (tc - t0) / (t1 - t0)
-        q = geo.quat_slerp(self.quats[i0], self.quats[i1], alpha)
         if self.interpolation == "pchip":
-            values = self._values
+            values = self._spline_values
             h = (t1 - t0)[..., None]
-            m0, m1 = self._pchip_slopes[i0] * h, self._pchip_slopes[i1] * h
+            m0, m1 = self._spline_slopes[i0] * h, self._spline_slopes[i1] * h
             s1 = alpha[..., None]
             s2, s3 = s1 * s1, s1 * s1 * s1
             v = ((2 * s3 - 3 * s2 + 1) * values[i0] + (s3 - 2 * s2 + s1) * m0
                  + (3 * s2 - 2 * s3) * values[i1] + (s3 - s2) * m1)  # fmt: skip
+            q = geo.quat_multiply(self.quats[i0], geo.rotvec_to_quat(v[..., 4:] - values[i0][..., 4:]))
             return v[..., :3], q, v[..., 3]
         p = self.positions[i0] + alpha[..., None] * (self.positions[i1] - self.positions[i0])
+        q = geo.quat_slerp(self.quats[i0], self.quats[i1], alpha)
         g = self.gripper[i0] + alpha * (self.gripper[i1] - self.gripper[i0])
         return p, q, g
 
     @cached_property
-    def _values(self) -> np.ndarray:
-        """Positions and widths side by side, ``(N, 4)``: the components the spline runs through."""
-        return np.concatenate([self.positions, self.gripper[:, None]], axis=1)
+    def _spline_values(self) -> np.ndarray:
+        """``(N, 7)``: positions [m], width [m] and accumulated rotation [rad] side by side, the
+        components the ``"pchip"`` spline runs through (see the module docstring)."""
+        steps = geo.quat_multiply(geo.quat_conjugate(self.quats[:-1]), self.quats[1:])
+        steps = np.where(steps[:, :1] < 0.0, -steps, steps)  # the short arc
+        accumulated = np.concatenate([np.zeros((1, 3)), np.cumsum(geo.quat_to_rotvec(steps), axis=0)])
+        return np.concatenate([self.positions, self.gripper[:, None], accumulated], axis=1)
 
     @cached_property
-    def _pchip_slopes(self) -> np.ndarray:
-        """``(N, 4)`` derivatives [unit/s] of :attr:`_values` at the waypoints: Fritsch-Carlson."""
-        return pchip_slopes(self.times, self._values)
+    def _spline_slopes(self) -> np.ndarray:
+        """``(N, 7)`` derivatives [unit/s] of :attr:`_spline_values` at the waypoints."""
+        return pchip_slopes(self.times, self._spline_values)
 
     def sample_transforms(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         """``(T (..., 4, 4), width (...))`` at times ``t``."""

@@ -1,8 +1,9 @@
 """core.trajectory with ``interpolation = "pchip"``: the monotone cubic spline between waypoints.
 
-Checked against scipy's own ``PchipInterpolator`` (an independent implementation), for the
-shape-preserving property (no axis leaves its neighbouring waypoints' range), for continuous
-velocity at the waypoints where ``"linear"`` steps, and through the buffer and the run config.
+Checked against scipy's own ``PchipInterpolator`` (an independent implementation) on positions,
+widths and turns about a fixed axis, for the shape-preserving property (no axis leaves its
+neighbouring waypoints' range), for continuous linear and angular velocity at the waypoints
+where ``"linear"`` steps, and through the buffer and the run config.
 """
 
 from __future__ import annotations
@@ -12,7 +13,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.interpolate import PchipInterpolator
+from scipy.spatial.transform import Rotation
 
+from core import geometry as geo
 from core.config import RunSection
 from core.errors import TrajectoryError
 from core.trajectory import Trajectory, TrajectoryBuffer, pchip_slopes
@@ -75,15 +78,68 @@ def test_no_axis_overshoots_its_neighbouring_waypoints(seed, n):
         assert np.all(v >= lo - 1e-12) and np.all(v <= hi + 1e-12), f"segment {i} leaves [{lo}, {hi}]"
 
 
+def test_passes_through_the_waypoint_rotations_on_unit_quaternions():
+    traj = pchip(np.random.default_rng(2), 12)
+    _, q, _ = traj.sample(traj.times)
+    assert np.all(geo.quat_angle(q, traj.quats) < 1e-9)
+    _, q_between, _ = traj.sample(np.linspace(traj.start, traj.end, 300))
+    np.testing.assert_allclose(np.linalg.norm(q_between, axis=-1), 1.0, atol=1e-12)
+
+
 @PROP
-@given(seed=seeds, u=st.floats(0.0, 1.0))
-def test_rotations_are_slerped_as_linear(seed, u):
+@given(seed=seeds, u=st.floats(0.0, 1.0), rate=st.floats(-3.0, 3.0))
+def test_a_turn_at_a_constant_rate_is_the_slerp(seed, u, rate):
     rng = np.random.default_rng(seed)
-    times, p, q, g = random_waypoints(rng, 6)
-    t = times[0] + u * (times[-1] - times[0])
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    times = np.arange(7) * 0.05
+    q0 = Rotation.random(random_state=seed % 2**31)
+    q = np.stack([geo.quat_from_xyzw((q0 * Rotation.from_rotvec(axis * rate * t)).as_quat()) for t in times])
+    p, g = np.zeros((7, 3)), np.zeros(7)
+    t = u * times[-1]
     _, q_linear, _ = Trajectory(times, p, q, g).sample(t)
     _, q_pchip, _ = Trajectory(times, p, q, g, interpolation="pchip").sample(t)
-    np.testing.assert_allclose(q_pchip, q_linear, atol=1e-15)
+    assert geo.quat_angle(q_pchip, q_linear) < 1e-9
+
+
+@PROP
+@given(seed=seeds, n=st.integers(3, 15))
+def test_a_turn_about_a_fixed_axis_follows_scipys_pchip_of_the_angle(seed, n):
+    """Waypoints about one axis, the angle increasing or not: the sampled angle about that axis
+    is scipy's monotone spline of the waypoint angles (steps below pi, so the short arc is the
+    waypoints' own)."""
+    rng = np.random.default_rng(seed)
+    times = np.concatenate([[0.0], np.cumsum(rng.uniform(0.02, 0.2, n - 1))])
+    angles = np.cumsum(rng.uniform(-1.0, 1.0, n))
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    q = geo.rotvec_to_quat(angles[:, None] * axis)
+    traj = Trajectory(times, np.zeros((n, 3)), q, np.zeros(n), interpolation="pchip")
+    t = rng.uniform(times[0], times[-1], 40)
+    _, q_t, _ = traj.sample(t)
+    expected = geo.rotvec_to_quat(PchipInterpolator(times, angles)(t)[:, None] * axis)
+    assert np.all(geo.quat_angle(q_t, expected) < 1e-9)
+
+
+def test_angular_velocity_is_continuous_at_waypoints():
+    """A wrist turning and tilting at the same time (about changing axes), 0.05 s steps: the
+    angular velocity's step across each waypoint, against linear's."""
+    times = np.arange(10) * 0.05
+    rotvecs = np.stack([0.4 * np.sin(6 * times), 1.2 * times, 0.2 * times**2], axis=1)
+    q = geo.rotvec_to_quat(rotvecs)
+    p, g = np.zeros((10, 3)), np.zeros(10)
+    eps = 1e-6
+
+    def omega(traj, t0, t1):  # body-frame angular velocity [rad/s] from t0 to t1
+        qa, qb = traj.sample(t0)[1], traj.sample(t1)[1]
+        return geo.quat_to_rotvec(geo.quat_multiply(geo.quat_conjugate(qa), qb)) / (t1 - t0)
+
+    steps = {}
+    for mode in ("linear", "pchip"):
+        traj = Trajectory(times, p, q, g, interpolation=mode)
+        steps[mode] = max(np.linalg.norm(omega(traj, tk, tk + eps) - omega(traj, tk - eps, tk)) for tk in times[1:-1])
+    assert steps["linear"] > 0.3, steps
+    assert steps["pchip"] < 0.05 * steps["linear"], steps
 
 
 def test_velocity_is_continuous_at_waypoints_where_linear_steps():
