@@ -13,7 +13,11 @@ Per physics tick (200 Hz):
    inputs, and the command goes to the embodiment's actuator (which applies its own delay);
    the embodiment is asked whether the robot has fallen (``fall_reason``);
 4. the actuator writes ``data.ctrl`` and MuJoCo steps; the task's ``failure`` or a fall ends
-   the episode early, with that reason as its termination.
+   the episode early, with that reason as its termination;
+5. with ``end_on_success_s`` set, the task's success conditions are checked at the controller
+   rate, and once they have held that long without a break the episode ends, termination
+   ``"success"`` (an operator stopping the robot when the task is done). Otherwise success is
+   judged once, at the time limit.
 
 The MCAP log is closed in a ``finally``: an exception or Ctrl-C leaves a valid file.
 """
@@ -54,6 +58,7 @@ class EpisodeSettings:
     smoothing_window_s: float = 0.1
     trajectory_interpolation: Interpolation = "linear"
     policy_latency_s: float = 0.0
+    end_on_success_s: float | None = None
     log_path: Path | None = None
     log_images: bool = True
     safety: SafetyConfig | None = None
@@ -166,6 +171,7 @@ class Episode:
         log = EpisodeLog(s.log_path, p.embodiment.joint_names, s.log_images) if s.log_path else None
         termination = "time_limit"
         fall = ""  # the embodiment's fall reason, checked at the control rate
+        done_since: float | None = None  # when the task's success last began to hold (end_on_success_s)
         last_image_log = -np.inf
         try:
             for _ in range(n_ticks):
@@ -209,6 +215,9 @@ class Episode:
                         command = self.safety.limit(p.controller.step(state, reading, decision.preview), state)
                     self.actuator.set_command(command)
                     fall = p.embodiment.fall_reason(self.actuator.T_world_base())
+                    if s.end_on_success_s is not None:
+                        done_since = (done_since if done_since is not None else t) if p.task.success(
+                            self.model, self.data) else None  # fmt: skip
                     T_task_tcp = self.true_T_task_tcp()
                     if preview is not None:
                         T_target = self.buffer.current.sample_transforms(t)[0]
@@ -233,12 +242,17 @@ class Episode:
                     termination = failure
                     self.record(self.clock.now, "termination", failure, log)
                     break
+                if done_since is not None and self.clock.now - done_since >= s.end_on_success_s - 1e-9:
+                    termination = "success"
+                    self.record(self.clock.now, "termination", f"the task's success held {s.end_on_success_s:g} s", log)
+                    break
+            survived = termination in ("time_limit", "success")
             unmet = list(p.task.unmet_conditions(self.model, self.data)) if termination == "time_limit" else []
-            success = termination == "time_limit" and not unmet
+            success = termination == "success" or (termination == "time_limit" and not unmet)
             result = EpisodeResult(
                 seed=s.seed,
                 success=success,
-                survived=termination == "time_limit",
+                survived=survived,
                 duration_s=self.clock.now,
                 position_error=self.metrics.mean_position_error,
                 orientation_error=self.metrics.mean_orientation_error,

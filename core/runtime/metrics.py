@@ -88,6 +88,7 @@ class EpisodeResult:
     wall_time_s: float
     log_path: str | None = None
     events: list[tuple[float, str, str]] = field(default_factory=list)
+    #: why it ended: "time_limit", "success" (``end_on_success_s``), or an early failure's reason
     termination: str = "time_limit"
     #: the task's unmet success conditions at the end of an episode that ran its time (empty:
     #: success, or the episode ended early: ``termination`` says why)

@@ -65,6 +65,7 @@ def run_episodes(
             smoothing_window_s=cfg.smoothing_window_s,
             trajectory_interpolation=cfg.trajectory_interpolation,
             policy_latency_s=cfg.policy_latency_s,
+            end_on_success_s=cfg.end_on_success_s,
             safety=safety,
             log_path=out / f"episode_{k:03d}.mcap" if cfg.log_mcap else None,
             log_images=cfg.log_images,

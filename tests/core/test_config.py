@@ -99,6 +99,22 @@ def test_wrong_type_in_run_section(tmp_path):
         load_config(write(tmp_path, GOOD.replace("episodes = 2", 'episodes = "two"')))
 
 
+@pytest.mark.parametrize(
+    "line, field",
+    [("end_on_success_s = -0.5", "run.end_on_success_s"), ('trajectory_interpolation = "cubic"', "run.trajectory_interpolation")],
+)
+def test_bad_run_options_name_the_field(tmp_path, line, field):
+    with pytest.raises(ConfigError, match=rf"\[{field}\]"):
+        load_config(write(tmp_path, GOOD.replace("seed = 5", f"seed = 5\n{line}")))
+
+
+def test_run_options_default_to_the_time_limit_and_linear_interpolation(tmp_path):
+    run = load_config(write(tmp_path, GOOD)).run
+    assert run.end_on_success_s is None and run.trajectory_interpolation == "linear"
+    run = load_config(write(tmp_path, GOOD.replace("seed = 5", "seed = 5\nend_on_success_s = 0.5"))).run
+    assert run.end_on_success_s == 0.5
+
+
 def test_unknown_plugin_lists_valid_names(tmp_path):
     cfg = load_config(write(tmp_path, GOOD.replace('name = "umi_gripper"', 'name = "umi_grippr"')))
     with pytest.raises(ConfigError) as err:

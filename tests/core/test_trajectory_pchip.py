@@ -3,7 +3,7 @@
 Checked against scipy's own ``PchipInterpolator`` (an independent implementation) on positions,
 widths and turns about a fixed axis, for the shape-preserving property (no axis leaves its
 neighbouring waypoints' range), for continuous linear and angular velocity at the waypoints
-where ``"linear"`` steps, and through the buffer and the run config.
+where ``"linear"`` steps, and through the buffer.
 """
 
 from __future__ import annotations
@@ -16,7 +16,6 @@ from scipy.interpolate import PchipInterpolator
 from scipy.spatial.transform import Rotation
 
 from core import geometry as geo
-from core.config import RunSection
 from core.errors import TrajectoryError
 from core.trajectory import Trajectory, TrajectoryBuffer, pchip_slopes
 
@@ -208,10 +207,3 @@ def test_buffer_samples_everything_it_holds_with_its_interpolation():
     later = new.times[new.times > 0.35][1:]
     t = np.linspace(later[0], later[-1], 30)
     np.testing.assert_allclose(merged.sample(t)[0], new.sample(t)[0], atol=1e-12)
-
-
-def test_run_config_takes_the_interpolation():
-    assert RunSection().trajectory_interpolation == "linear"
-    assert RunSection(trajectory_interpolation="pchip").trajectory_interpolation == "pchip"
-    with pytest.raises(ValueError, match="trajectory_interpolation"):
-        RunSection(trajectory_interpolation="cubic")

@@ -19,11 +19,11 @@ from tasks.cup_rearrangement import scene as cup_scene
 CONFIGS = Path(__file__).resolve().parents[3] / "configs"
 
 
-def run(config: str, seed: int, hook=None):
+def run(config: str, seed: int, hook=None, end_on_success_s: float | None = None):
     resolved = resolve(load_config(CONFIGS / config), default_registry())
     parts = build_parts(resolved, seed)
     smoothing = resolved.config.run.smoothing_window_s
-    episode = Episode(parts, EpisodeSettings(seed=seed, smoothing_window_s=smoothing))
+    episode = Episode(parts, EpisodeSettings(seed=seed, smoothing_window_s=smoothing, end_on_success_s=end_on_success_s))
     if hook is not None:
         episode.step_hooks.append(lambda ep: hook(ep, parts))
     return episode.run(), parts, episode
@@ -38,6 +38,24 @@ def test_cup_episode_succeeds():
     assert result.success and result.survived
     assert phases(parts) == ["pick", "lift", "carry", "done"]
     assert result.position_error < 0.005  # m: the hand tracks the expert's 0.25 m/s moves closely
+
+
+def test_cup_episode_ends_once_the_success_has_held_for_end_on_success_s():
+    """The same episode as above, stopped once the cup has rested on the saucer for 0.5 s: it
+    ends early, a success, and the success had begun 0.5 s (one control tick) before the end."""
+    held_since = []
+
+    def watch(ep, parts):
+        if not parts.task.success(ep.model, ep.data):
+            held_since.clear()
+        elif not held_since:
+            held_since.append(ep.clock.now)
+
+    result, parts, ep = run("cup_umi_gripper.toml", seed=11, hook=watch, end_on_success_s=0.5)
+    assert result.success and result.survived and result.termination == "success" and result.unmet == []
+    assert result.duration_s < parts.task.episode_length_s - 2.0
+    assert held_since and result.duration_s - held_since[0] == pytest.approx(0.5, abs=0.025)
+    assert [kind for _, kind, _ in result.events].count("termination") == 1
 
 
 def test_fixed_side_cup_demonstration_ends_at_wrist_yaw_plus_90():
