@@ -127,6 +127,14 @@ class DDIMSampler:
         steps = (np.arange(self.num_inference_steps) * self.step_ratio).round()[::-1].astype(np.int64)
         self.timesteps = torch.from_numpy(steps.copy()) + cfg.steps_offset
 
+    @property
+    def start_signal(self) -> float:
+        """``sqrt(alpha_bar)`` at the first timestep: the share of clean signal the first step
+        takes its input to hold. The input is Gaussian noise, which holds none, so this should
+        be near 0. With UMI's (diffusers') "leading" spacing the first timestep is
+        ``(n - 1) * (train_steps // n)``: 45 of 50 for 16 steps (0.12), but 31 for 32 steps (0.53)."""
+        return float(self.alphas_cumprod[int(self.timesteps[0])].sqrt())
+
     def step_coefficients(self, t: int) -> StepCoefficients:
         """The step from ``t`` as the affine maps :class:`StepCoefficients` names (the one
         definition of the update: :meth:`step` and the compiled sampling graph use it)."""

@@ -38,6 +38,7 @@ from policies.umi_diffusion.action import decode_actions
 from policies.umi_diffusion.augment import ImageTransform
 from policies.umi_diffusion.config import UmiDiffusionOptions
 from policies.umi_diffusion.consensus import medoid_index
+from policies.umi_diffusion.ddim import DDIMSampler
 from policies.umi_diffusion.loader import load_model
 from policies.umi_diffusion.observation import ObservationHistory, assemble_observation
 
@@ -47,6 +48,9 @@ logger = logging.getLogger(__name__)
 DT_MATCH_TOLERANCE_S = 1e-6
 #: seconds of history kept beyond what the longest observation window needs
 HISTORY_MARGIN_S = 0.5
+#: a DDIM whose first timestep keeps more signal than this (``DDIMSampler.start_signal``) gets a
+#: warning: 8 steps (0.22) sampled as well as UMI's 16 (0.12) on the shipped cup policy, 32 (0.53) badly
+MAX_START_SIGNAL = 0.25
 
 
 class UmiDiffusionPolicy(TrajectoryPolicy):
@@ -62,6 +66,7 @@ class UmiDiffusionPolicy(TrajectoryPolicy):
         self.model, self.spec = load_model(options.checkpoint, self.device, options.weights)
         self.model.obs_encoder.transform = ImageTransform(self.spec.augment, options.augmentation, self.transform_generator)
         self.model.set_num_inference_steps(options.num_inference_steps)
+        self._warn_about_the_first_timestep()
         self.model.compile_denoiser(options.denoiser_runtime, batch_size=options.consensus_samples)
         self.rate_hz = options.rate_hz
         #: the widest gripper opening in the training actions [m] (the normaliser's statistics)
@@ -77,6 +82,20 @@ class UmiDiffusionPolicy(TrajectoryPolicy):
         self.observation_period_s = obs_dt  # the runtime calls observe() at the checkpoint's rate
         self._T_task_start: np.ndarray | None = None
         self.reset(context.seed if context is not None else 0)
+
+    def _warn_about_the_first_timestep(self) -> None:
+        sampler = self.model.sampler
+        if sampler.start_signal <= MAX_START_SIGNAL:
+            return
+        n_train = sampler.cfg.num_train_timesteps
+        good = [n for n in range(2, n_train + 1) if DDIMSampler(sampler.cfg, n).start_signal <= MAX_START_SIGNAL]
+        logger.warning(
+            "num_inference_steps=%d starts DDIM at timestep %d of %d, a noise level that keeps %.2f of the signal "
+            "(sqrt(alpha_bar)); its input is pure noise, so the first step misreads it and the samples suffer "
+            "(32 steps, first timestep 31, halved the shipped cup policy's zero-shot successes). Step counts "
+            "that start within %.2f: %s", sampler.num_inference_steps, int(sampler.timesteps[0]), n_train,
+            sampler.start_signal, MAX_START_SIGNAL, ", ".join(map(str, good)),
+        )  # fmt: skip
 
     def _dt(self, name: str, override: float | None, from_ckpt: float) -> float:
         if override is None:

@@ -40,6 +40,16 @@ def test_umi_timesteps_are_45_42_to_0():
     assert DDIMSampler(SchedulerConfig(steps_offset=1), 10).timesteps.tolist() == list(range(46, 0, -5))
 
 
+@pytest.mark.parametrize("steps, first, signal", [(16, 45, 0.124), (8, 42, 0.216), (25, 48, 0.031), (32, 31, 0.532)])
+def test_start_signal_is_the_square_root_of_alpha_bar_at_the_first_timestep(steps, first, signal):
+    """Leading spacing: the first timestep is (n - 1) * (50 // n); its noise level from the closed
+    form, and the values the policy's warning threshold was set by (8: fine, 32: not)."""
+    s = DDIMSampler(SchedulerConfig(), steps)
+    assert int(s.timesteps[0]) == first == (steps - 1) * (50 // steps)
+    assert s.start_signal == pytest.approx(math.sqrt(_closed_form_alphas_cumprod(50)[first]), rel=1e-4)
+    assert s.start_signal == pytest.approx(signal, abs=5e-4)
+
+
 def test_the_umi_config_builds_this_scheduler():
     spec = fixture_spec()
     assert spec.scheduler == SchedulerConfig()

@@ -170,6 +170,16 @@ def test_dt_override_is_used_and_warned_about(tiny_ckpt, caplog):
     np.testing.assert_allclose(np.diff(traj.times), 0.1)
 
 
+@pytest.mark.parametrize("steps, warned", [(16, False), (8, False), (32, True), (1, True)])
+def test_a_ddim_that_starts_at_a_low_timestep_is_warned_about(tiny_ckpt, caplog, steps, warned):
+    with caplog.at_level(logging.WARNING, logger="policies.umi_diffusion.policy"):
+        _policy(tiny_ckpt, num_inference_steps=steps)
+    assert ("starts DDIM at timestep" in caplog.text) == warned
+    if steps == 32:
+        assert "num_inference_steps=32 starts DDIM at timestep 31 of 50" in caplog.text
+        assert "keeps 0.53 of the signal" in caplog.text and "7, 8, 10, 12, 15, 16," in caplog.text
+
+
 def test_plugin_registers_and_builds_from_its_example_options(tmp_path):
     toml = tmp_path / "plugins.toml"
     toml.write_text('[policies]\numi_diffusion = "policies.umi_diffusion"\n')
