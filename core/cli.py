@@ -133,13 +133,15 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def summary_table(summary, embodiment: str, task: str) -> Table:
     table = Table(title=f"{task} on {embodiment}")
-    for col in ("episodes", "success %", "survival %", "pos err cm", "orn err deg", "wall s/episode", "policy faults"):
+    for col in ("episodes", "success %", "reached %", "survival %", "pos err cm", "orn err deg", "wall s/episode",
+                "policy faults"):  # fmt: skip
         table.add_column(col, justify="right")
     import numpy as np
 
     table.add_row(
         str(len(summary.results)),
         f"{100 * summary.success_rate:.1f}",
+        f"{100 * summary.reached_rate:.1f}",
         f"{100 * summary.survival_rate:.1f}",
         f"{100 * summary.position_error:.2f}",
         f"{np.degrees(summary.orientation_error):.2f}",

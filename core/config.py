@@ -66,9 +66,12 @@ class RunSection(BaseModel):
         "'pchip' (positions and widths on a monotone cubic spline: no velocity steps at the waypoints)"
     )
     policy_latency_s: float = Field(0.0, ge=0, description="simulated policy inference time [s]")
-    end_on_success_s: float | None = Field(
-        None, ge=0, description="end an episode once the task's success conditions have held this long [s] (an "
-        "operator stopping the robot when the task is done); None: success is judged at the time limit only"
+    success_hold_s: float = Field(
+        0.5, ge=0, description="the task's success counts as reached once its conditions have held this long [s]"
+    )
+    end_on_success: bool = Field(
+        False, description="end an episode when its success is reached (an operator stopping the robot when the task "
+        "is done); otherwise it runs to the time limit, where success is judged"
     )
     start_at_ready_pose: bool = Field(
         False, description="move the TCP to the task's ready pose before the policy starts (a policy trained on "

@@ -14,10 +14,11 @@ Per physics tick (200 Hz):
    the embodiment is asked whether the robot has fallen (``fall_reason``);
 4. the actuator writes ``data.ctrl`` and MuJoCo steps; the task's ``failure`` or a fall ends
    the episode early, with that reason as its termination;
-5. with ``end_on_success_s`` set, the task's success conditions are checked at the controller
-   rate, and once they have held that long without a break the episode ends, termination
-   ``"success"`` (an operator stopping the robot when the task is done). Otherwise success is
-   judged once, at the time limit.
+5. the task's success conditions are checked at the controller rate; the first time they have
+   held ``success_hold_s`` without a break is the result's ``success_reached_s``. With
+   ``end_on_success`` the episode then ends, termination ``"success"`` (an operator stopping
+   the robot when the task is done); otherwise it runs on, and success is judged at the time
+   limit (a policy that puts the cup down right and picks it up again fails there).
 
 The MCAP log is closed in a ``finally``: an exception or Ctrl-C leaves a valid file.
 """
@@ -58,7 +59,8 @@ class EpisodeSettings:
     smoothing_window_s: float = 0.1
     trajectory_interpolation: Interpolation = "linear"
     policy_latency_s: float = 0.0
-    end_on_success_s: float | None = None
+    success_hold_s: float = 0.5
+    end_on_success: bool = False
     log_path: Path | None = None
     log_images: bool = True
     safety: SafetyConfig | None = None
@@ -171,7 +173,8 @@ class Episode:
         log = EpisodeLog(s.log_path, p.embodiment.joint_names, s.log_images) if s.log_path else None
         termination = "time_limit"
         fall = ""  # the embodiment's fall reason, checked at the control rate
-        done_since: float | None = None  # when the task's success last began to hold (end_on_success_s)
+        done_since: float | None = None  # when the task's success last began to hold
+        reached: float | None = None  # when it had first held success_hold_s
         last_image_log = -np.inf
         try:
             for _ in range(n_ticks):
@@ -215,7 +218,7 @@ class Episode:
                         command = self.safety.limit(p.controller.step(state, reading, decision.preview), state)
                     self.actuator.set_command(command)
                     fall = p.embodiment.fall_reason(self.actuator.T_world_base())
-                    if s.end_on_success_s is not None:
+                    if reached is None:
                         done_since = (done_since if done_since is not None else t) if p.task.success(
                             self.model, self.data) else None  # fmt: skip
                     T_task_tcp = self.true_T_task_tcp()
@@ -242,10 +245,14 @@ class Episode:
                     termination = failure
                     self.record(self.clock.now, "termination", failure, log)
                     break
-                if done_since is not None and self.clock.now - done_since >= s.end_on_success_s - 1e-9:
-                    termination = "success"
-                    self.record(self.clock.now, "termination", f"the task's success held {s.end_on_success_s:g} s", log)
-                    break
+                held = done_since is not None and self.clock.now - done_since >= s.success_hold_s - 1e-9
+                if reached is None and held:
+                    reached = self.clock.now
+                    self.record(reached, "success_reached", f"the task's success held {s.success_hold_s:g} s", log)
+                    if s.end_on_success:
+                        termination = "success"
+                        self.record(reached, "termination", "success", log)
+                        break
             survived = termination in ("time_limit", "success")
             unmet = list(p.task.unmet_conditions(self.model, self.data)) if termination == "time_limit" else []
             success = termination == "success" or (termination == "time_limit" and not unmet)
@@ -261,6 +268,7 @@ class Episode:
                 events=list(self.events),
                 termination=termination,
                 unmet=unmet,
+                success_reached_s=reached,
             )
             if log is not None:
                 log.event(self.clock.now, "result", success=success, termination=termination, unmet=unmet,

@@ -88,11 +88,14 @@ class EpisodeResult:
     wall_time_s: float
     log_path: str | None = None
     events: list[tuple[float, str, str]] = field(default_factory=list)
-    #: why it ended: "time_limit", "success" (``end_on_success_s``), or an early failure's reason
+    #: why it ended: "time_limit", "success" (``end_on_success``), or an early failure's reason
     termination: str = "time_limit"
     #: the task's unmet success conditions at the end of an episode that ran its time (empty:
     #: success, or the episode ended early: ``termination`` says why)
     unmet: list[str] = field(default_factory=list)
+    #: when the task's success had first held ``success_hold_s`` [s] (None: never); a success
+    #: reached and then undone (the cup picked up again) is not a ``success``
+    success_reached_s: float | None = None
 
 
 @dataclass
@@ -104,6 +107,12 @@ class RunSummary:
     @property
     def success_rate(self) -> float:
         return float(np.mean([r.success for r in self.results])) if self.results else float("nan")
+
+    @property
+    def reached_rate(self) -> float:
+        """Share of episodes whose success was reached at some time (what stopping each episode
+        there, ``end_on_success``, would have scored)."""
+        return float(np.mean([r.success_reached_s is not None for r in self.results])) if self.results else float("nan")
 
     @property
     def success_interval(self) -> tuple[float, float]:

@@ -3,7 +3,9 @@
 The config is resolved once per embodiment with only its ``[embodiment]`` line replaced (the
 controller falls back to each embodiment's default unless the config names one that fits).
 Each embodiment runs the same seeded episodes; the result is one table row per embodiment:
-success rate with its 95 % (Wilson) interval, tracking error, survival, and the episodes in
+success rate with its 95 % (Wilson) interval, the share of episodes whose success was reached
+at some time (``[run] success_hold_s``; what an operator stopping each episode there would
+score, ``end_on_success``), tracking error, survival, and the episodes in
 which the policy faulted (a policy that raises only makes the robot hold, so this is where a
 broken plugin shows). Embodiments that lack a capability the task needs are reported as
 refused, with the reason, instead of run.
@@ -60,7 +62,7 @@ def zero_shot(config_path: Path, embodiments: tuple[str, ...], episodes: int | N
         rows.append({
             "embodiment": name, "status": "ran", "controller": resolved.controller.entry.name, "episodes": n,
             "success_rate": summary.success_rate, "survival_rate": summary.survival_rate,
-            "success_ci_low": ci_low, "success_ci_high": ci_high,
+            "success_ci_low": ci_low, "success_ci_high": ci_high, "reached_rate": summary.reached_rate,
             "position_error_cm": 100 * summary.position_error,
             "orientation_error_deg": float(np.degrees(summary.orientation_error)),
             "failure_reasons": summary.failure_reasons(),
@@ -71,8 +73,8 @@ def zero_shot(config_path: Path, embodiments: tuple[str, ...], episodes: int | N
 
 def table(rows: list[dict[str, object]], title: str) -> Table:
     t = Table(title=title)
-    columns = ("embodiment", "controller", "episodes", "success %", "95 % interval", "survival %", "pos err cm",
-               "orn err deg", "policy faults")  # fmt: skip
+    columns = ("embodiment", "controller", "episodes", "success %", "95 % interval", "reached %", "survival %",
+               "pos err cm", "orn err deg", "policy faults")  # fmt: skip
     for col in columns:
         t.add_column(col, justify="right")
     for r in rows:
@@ -81,8 +83,10 @@ def table(rows: list[dict[str, object]], title: str) -> Table:
             continue
         low, high = r.get("success_ci_low"), r.get("success_ci_high")
         interval = "-" if low is None or high is None else f"{100 * low:.0f}-{100 * high:.0f}"
+        reached = "-" if r.get("reached_rate") is None else f"{100 * r['reached_rate']:.1f}"
         t.add_row(str(r["embodiment"]), str(r["controller"]), str(r["episodes"]), f"{100 * r['success_rate']:.1f}",
-                  interval, f"{100 * r['survival_rate']:.1f}", f"{r['position_error_cm']:.2f}",
+                  interval, reached, f"{100 * r['survival_rate']:.1f}",
+                  f"{r['position_error_cm']:.2f}",
                   f"{r['orientation_error_deg']:.2f}", str(r.get("policy_fault_episodes", 0)))  # fmt: skip
     return t
 

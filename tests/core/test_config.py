@@ -101,7 +101,8 @@ def test_wrong_type_in_run_section(tmp_path):
 
 @pytest.mark.parametrize(
     "line, field",
-    [("end_on_success_s = -0.5", "run.end_on_success_s"), ('trajectory_interpolation = "cubic"', "run.trajectory_interpolation")],
+    [("success_hold_s = -0.5", "run.success_hold_s"), ('end_on_success = "sometimes"', "run.end_on_success"),
+     ('trajectory_interpolation = "cubic"', "run.trajectory_interpolation")],
 )
 def test_bad_run_options_name_the_field(tmp_path, line, field):
     with pytest.raises(ConfigError, match=rf"\[{field}\]"):
@@ -110,9 +111,9 @@ def test_bad_run_options_name_the_field(tmp_path, line, field):
 
 def test_run_options_default_to_the_time_limit_and_linear_interpolation(tmp_path):
     run = load_config(write(tmp_path, GOOD)).run
-    assert run.end_on_success_s is None and run.trajectory_interpolation == "linear"
-    run = load_config(write(tmp_path, GOOD.replace("seed = 5", "seed = 5\nend_on_success_s = 0.5"))).run
-    assert run.end_on_success_s == 0.5
+    assert not run.end_on_success and run.success_hold_s == 0.5 and run.trajectory_interpolation == "linear"
+    run = load_config(write(tmp_path, GOOD.replace("seed = 5", "seed = 5\nend_on_success = true"))).run
+    assert run.end_on_success
 
 
 def test_unknown_plugin_lists_valid_names(tmp_path):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -103,6 +104,17 @@ def test_run_summary_aggregates():
     assert summary.survival_rate == 0.75
     assert summary.position_error == pytest.approx(0.03, abs=1e-15)
     assert summary.orientation_error == pytest.approx(0.06, abs=1e-15)
+
+
+def test_reached_rate_counts_successes_reached_at_any_time():
+    """A success reached and then undone (the cup picked up again) counts as reached, not as a
+    success; one reached and kept counts as both."""
+    reached_and_kept = replace(result(0, 0.02, 0.05), success_reached_s=8.5)
+    reached_then_undone = replace(result(1, 0.02, 0.05, success=False), success_reached_s=9.0)
+    never = result(2, 0.02, 0.05, success=False)
+    summary = RunSummary([reached_and_kept, reached_then_undone, never, never])
+    assert summary.success_rate == 0.25 and summary.reached_rate == 0.5
+    assert math.isnan(RunSummary([]).reached_rate)
 
 
 def test_empty_summary_is_nan_without_warnings():

@@ -35,6 +35,17 @@ def test_policy_faults_are_a_column_and_a_line():
     assert "policy faults" in text
     (ur5e_line,) = [line for line in text.splitlines() if "ur5e" in line]
     assert ur5e_line.rstrip(" │|").split()[-1] == "3"
+    assert "reached %" in text and ur5e_line.replace("│", " ").split()[4] == "-"  # a row without the rate
+
+
+def test_the_reached_rate_is_a_column_after_the_interval():
+    row = {"embodiment": "ur5e", "status": "ran", "controller": "ik", "episodes": 4, "success_rate": 0.25,
+           "success_ci_low": 0.05, "success_ci_high": 0.7, "reached_rate": 0.5, "survival_rate": 1.0,
+           "position_error_cm": 0.5, "orientation_error_deg": 1.0}  # fmt: skip
+    console = Console(width=200, record=True)
+    console.print(table([row], "t"))
+    (line,) = [line for line in console.export_text().splitlines() if "ur5e" in line]
+    assert line.replace("│", " ").split()[3:7] == ["25.0", "5-70", "50.0", "100.0"]
 
 
 def test_zero_shot_prints_the_reasons_and_writes_them_to_the_csv(tmp_path, capsys):
@@ -51,6 +62,7 @@ def test_zero_shot_prints_the_reasons_and_writes_them_to_the_csv(tmp_path, capsy
     assert row["embodiment"] == "umi_gripper" and float(row["success_rate"]) == 0.0
     # 0 of 1: the 95 % Wilson interval is 0-79 %
     assert float(row["success_ci_low"]) == 0.0 and round(float(row["success_ci_high"]), 3) == 0.793
+    assert float(row["reached_rate"]) == 0.0
     assert "0-79" in printed
     assert row["policy_fault_episodes"] == "0" and row["policy_faults"] == ""
     assert "policy faults in" not in printed

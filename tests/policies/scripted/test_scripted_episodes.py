@@ -19,11 +19,11 @@ from tasks.cup_rearrangement import scene as cup_scene
 CONFIGS = Path(__file__).resolve().parents[3] / "configs"
 
 
-def run(config: str, seed: int, hook=None, end_on_success_s: float | None = None):
+def run(config: str, seed: int, hook=None, end_on_success: bool = False):
     resolved = resolve(load_config(CONFIGS / config), default_registry())
     parts = build_parts(resolved, seed)
     smoothing = resolved.config.run.smoothing_window_s
-    episode = Episode(parts, EpisodeSettings(seed=seed, smoothing_window_s=smoothing, end_on_success_s=end_on_success_s))
+    episode = Episode(parts, EpisodeSettings(seed=seed, smoothing_window_s=smoothing, end_on_success=end_on_success))
     if hook is not None:
         episode.step_hooks.append(lambda ep: hook(ep, parts))
     return episode.run(), parts, episode
@@ -40,9 +40,9 @@ def test_cup_episode_succeeds():
     assert result.position_error < 0.005  # m: the hand tracks the expert's 0.25 m/s moves closely
 
 
-def test_cup_episode_ends_once_the_success_has_held_for_end_on_success_s():
-    """The same episode as above, stopped once the cup has rested on the saucer for 0.5 s: it
-    ends early, a success, and the success had begun 0.5 s (one control tick) before the end."""
+def test_cup_episode_reaches_its_success_and_ends_there_with_end_on_success():
+    """The episode above: it runs to the time limit and records when the cup had rested on the
+    saucer for 0.5 s; with ``end_on_success`` the same episode ends right there, a success."""
     held_since = []
 
     def watch(ep, parts):
@@ -51,11 +51,14 @@ def test_cup_episode_ends_once_the_success_has_held_for_end_on_success_s():
         elif not held_since:
             held_since.append(ep.clock.now)
 
-    result, parts, ep = run("cup_umi_gripper.toml", seed=11, hook=watch, end_on_success_s=0.5)
-    assert result.success and result.survived and result.termination == "success" and result.unmet == []
-    assert result.duration_s < parts.task.episode_length_s - 2.0
-    assert held_since and result.duration_s - held_since[0] == pytest.approx(0.5, abs=0.025)
-    assert [kind for _, kind, _ in result.events].count("termination") == 1
+    full, parts, _ = run("cup_umi_gripper.toml", seed=11, hook=watch)
+    assert full.success and full.termination == "time_limit" and full.duration_s == pytest.approx(20.0)
+    assert full.success_reached_s == pytest.approx(held_since[0] + 0.5, abs=0.025)  # one control tick
+    stopped, _, _ = run("cup_umi_gripper.toml", seed=11, end_on_success=True)
+    assert stopped.success and stopped.survived and stopped.termination == "success" and stopped.unmet == []
+    assert stopped.duration_s == pytest.approx(full.success_reached_s, abs=0.006)
+    assert stopped.success_reached_s == full.success_reached_s < parts.task.episode_length_s - 2.0
+    assert [kind for _, kind, _ in stopped.events] == ["success_reached", "termination"]
 
 
 def test_fixed_side_cup_demonstration_ends_at_wrist_yaw_plus_90():
