@@ -219,8 +219,8 @@ class Episode:
                     self.actuator.set_command(command)
                     fall = p.embodiment.fall_reason(self.actuator.T_world_base())
                     if reached is None:
-                        done_since = (done_since if done_since is not None else t) if p.task.success(
-                            self.model, self.data) else None  # fmt: skip
+                        holds = p.task.success(self.model, self.data)
+                        done_since = (t if done_since is None else done_since) if holds else None
                     T_task_tcp = self.true_T_task_tcp()
                     if preview is not None:
                         T_target = self.buffer.current.sample_transforms(t)[0]
