@@ -15,7 +15,9 @@ Per physics tick (200 Hz):
 4. the actuator writes ``data.ctrl`` and MuJoCo steps; the task's ``failure`` or a fall ends
    the episode early, with that reason as its termination;
 5. the task's success conditions are checked at the controller rate; the first time they have
-   held ``success_hold_s`` without a break is the result's ``success_reached_s``. With
+   held ``success_hold_s`` without a break is the result's ``success_reached_s`` (or the end,
+   for an episode that ends in success before its hold ran that long: a success at the time
+   limit is always reached). With
    ``end_on_success`` the episode then ends, termination ``"success"`` (an operator stopping
    the robot when the task is done); otherwise it runs on, and success is judged at the time
    limit (a policy that puts the cup down right and picks it up again fails there).
@@ -256,6 +258,9 @@ class Episode:
             survived = termination in ("time_limit", "success")
             unmet = list(p.task.unmet_conditions(self.model, self.data)) if termination == "time_limit" else []
             success = termination == "success" or (termination == "time_limit" and not unmet)
+            if success and reached is None:  # it came to hold within the last success_hold_s
+                reached = self.clock.now
+                self.record(reached, "success_reached", "the task's success holds at the time limit", log)
             result = EpisodeResult(
                 seed=s.seed,
                 success=success,

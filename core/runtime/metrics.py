@@ -93,8 +93,9 @@ class EpisodeResult:
     #: the task's unmet success conditions at the end of an episode that ran its time (empty:
     #: success, or the episode ended early: ``termination`` says why)
     unmet: list[str] = field(default_factory=list)
-    #: when the task's success had first held ``success_hold_s`` [s] (None: never); a success
-    #: reached and then undone (the cup picked up again) is not a ``success``
+    #: when the task's success had first held ``success_hold_s`` [s], or the end of an episode
+    #: that ends in success before it held that long (None: neither); a success reached and
+    #: then undone (the cup picked up again) is not a ``success``
     success_reached_s: float | None = None
 
 
@@ -111,7 +112,7 @@ class RunSummary:
     @property
     def reached_rate(self) -> float:
         """Share of episodes whose success was reached at some time (what stopping each episode
-        there, ``end_on_success``, would have scored)."""
+        there, ``end_on_success``, would have scored); never below :attr:`success_rate`."""
         return float(np.mean([r.success_reached_s is not None for r in self.results])) if self.results else float("nan")
 
     @property

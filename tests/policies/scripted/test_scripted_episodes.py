@@ -19,11 +19,13 @@ from tasks.cup_rearrangement import scene as cup_scene
 CONFIGS = Path(__file__).resolve().parents[3] / "configs"
 
 
-def run(config: str, seed: int, hook=None, end_on_success: bool = False):
+def run(config: str, seed: int, hook=None, end_on_success: bool = False, episode_length_s: float | None = None):
     resolved = resolve(load_config(CONFIGS / config), default_registry())
     parts = build_parts(resolved, seed)
     smoothing = resolved.config.run.smoothing_window_s
-    episode = Episode(parts, EpisodeSettings(seed=seed, smoothing_window_s=smoothing, end_on_success=end_on_success))
+    settings = EpisodeSettings(seed=seed, smoothing_window_s=smoothing, end_on_success=end_on_success,
+                               episode_length_s=episode_length_s)  # fmt: skip
+    episode = Episode(parts, settings)
     if hook is not None:
         episode.step_hooks.append(lambda ep: hook(ep, parts))
     return episode.run(), parts, episode
@@ -42,7 +44,8 @@ def test_cup_episode_succeeds():
 
 def test_cup_episode_reaches_its_success_and_ends_there_with_end_on_success():
     """The episode above: it runs to the time limit and records when the cup had rested on the
-    saucer for 0.5 s; with ``end_on_success`` the same episode ends right there, a success."""
+    saucer for 0.5 s; with ``end_on_success`` the same episode ends right there, a success; with
+    a time limit before the 0.5 s are up, the success at the end counts as reached there."""
     held_since = []
 
     def watch(ep, parts):
@@ -59,6 +62,10 @@ def test_cup_episode_reaches_its_success_and_ends_there_with_end_on_success():
     assert stopped.duration_s == pytest.approx(full.success_reached_s, abs=0.006)
     assert stopped.success_reached_s == full.success_reached_s < parts.task.episode_length_s - 2.0
     assert [kind for _, kind, _ in stopped.events] == ["success_reached", "termination"]
+    # a time limit 0.2 s after the cup came to rest: a success, reached at the end
+    short, _, _ = run("cup_umi_gripper.toml", seed=11, episode_length_s=round(held_since[0] + 0.2, 2))
+    assert short.success and short.success_reached_s == pytest.approx(short.duration_s)
+    assert ("the task's success holds at the time limit") in [reason for _, _, reason in short.events]
 
 
 def test_fixed_side_cup_demonstration_ends_at_wrist_yaw_plus_90():
