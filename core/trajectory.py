@@ -20,6 +20,8 @@ waypoint. Between waypoints, ``interpolation`` says how:
   continuous at the waypoints (the angular velocity too, up to the small rotation of one step;
   exactly for turns about a fixed axis), no axis overshoots its neighbouring waypoints (a width
   never leaves the commanded range), and a turn at a constant rate is the slerp of ``"linear"``.
+  The limiter acts per axis, so the path between waypoints depends on the frame the
+  trajectory is expressed in (the buffer's: the task frame); the linear path does not.
 """
 
 from __future__ import annotations
@@ -40,7 +42,6 @@ UNIT_QUAT_TOLERANCE = 1e-3
 #: How a trajectory is sampled between its waypoints (see the module docstring).
 Interpolation = Literal["linear", "pchip"]
 INTERPOLATIONS: tuple[str, ...] = ("linear", "pchip")
-
 
 
 def check_interpolation(interpolation: str) -> None:
