@@ -12,6 +12,10 @@ Invariants (checked by :mod:`core.testing.policy`):
   clock, starting no earlier than ``obs.t``, either in the ``"task"`` frame or in the
   ``"tcp"`` frame (relative to the TCP pose ``obs.T_task_tcp`` at ``obs.t``), with gripper
   widths in metres.
+* ``started_at`` is when the policy began the task [s on the run's clock]: 0 for a policy that
+  works from the first tick; a wrapper that first does something else (the move to the ready
+  pose) gives the time it handed over, ``None`` until then. The task's time limit counts from
+  there.
 """
 
 from __future__ import annotations
@@ -40,6 +44,11 @@ class TrajectoryPolicy(ABC):
     #: period [s] of ``observe`` calls between predictions; ``None``: observations only at predict
     observation_period_s: float | None = None
 
+    @property
+    def started_at(self) -> float | None:
+        """When the policy began the task [s]; ``None``: not yet (see the module docstring)."""
+        return 0.0
+
     def reset(self, seed: int) -> None:
         """Start a new episode (scripted experts clear their plan, diffusion models reseed)."""
 
@@ -60,6 +69,10 @@ class PolicyWrapper(TrajectoryPolicy):
         self.rate_hz = inner.rate_hz
         self.observation_spec = inner.observation_spec
         self.observation_period_s = inner.observation_period_s
+
+    @property
+    def started_at(self) -> float | None:
+        return self.inner.started_at
 
     def reset(self, seed: int) -> None:
         self.inner.reset(seed)

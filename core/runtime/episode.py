@@ -13,7 +13,9 @@ Per physics tick (200 Hz):
    inputs, and the command goes to the embodiment's actuator (which applies its own delay);
    the embodiment is asked whether the robot has fallen (``fall_reason``);
 4. the actuator writes ``data.ctrl`` and MuJoCo steps; the task's ``failure`` or a fall ends
-   the episode early, with that reason as its termination;
+   the episode early, with that reason as its termination; the time limit is the episode
+   length after the policy's ``started_at`` (a robot's move to the ready pose is not counted;
+   a policy that never starts ends the episode at twice the length);
 5. the task's success conditions are checked at the controller rate; the first time they have
    held ``success_hold_s`` without a break is the result's ``success_reached_s`` (or the end,
    for an episode that ends in success before its hold ran that long: a success at the time
@@ -48,6 +50,8 @@ from core.sim.scene import compile_scene
 from core.trajectory import Interpolation, Trajectory, TrajectoryBuffer
 from core.values import CameraFrame, Observation
 
+#: times closer than this [s] count as equal (the time limit against the clock's ticks)
+TIME_EPS_S = 1e-9
 #: a camera frame is logged at most this often [s] (the policy may render more often)
 LOG_IMAGE_PERIOD_S = 0.2
 
@@ -167,7 +171,7 @@ class Episode:
         wall0 = time.perf_counter()
         self.reset()
         length = s.episode_length_s or p.task.episode_length_s
-        n_ticks = int(round(length / self.clock.dt))
+        max_ticks = int(round(2 * length / self.clock.dt))  # a policy that never starts
         policy_schedule = Schedule(p.policy.rate_hz)
         period = p.policy.observation_period_s
         observe_schedule = Schedule(1.0 / period) if period else None
@@ -179,8 +183,11 @@ class Episode:
         reached: float | None = None  # when it had first held success_hold_s
         last_image_log = -np.inf
         try:
-            for _ in range(n_ticks):
+            for _ in range(max_ticks):
                 t = self.clock.now
+                start = p.policy.started_at
+                if start is not None and t >= start + length - TIME_EPS_S:
+                    break
                 p.odometry.observe(t, self.true_T_task_base())
                 state = None
                 predict_now = policy_schedule.due(t)
@@ -201,7 +208,7 @@ class Episode:
                             last_image_log = t
                             for frame in obs.images.values():
                                 log.image(t, frame.name, frame.rgb)
-                while self._pending and self._pending[0][0] <= t + 1e-9:
+                while self._pending and self._pending[0][0] <= t + TIME_EPS_S:
                     _, traj = self._pending.popleft()
                     merged = self.buffer.merge(traj, t)
                     self.safety.trajectory_received(t)
@@ -247,7 +254,7 @@ class Episode:
                     termination = failure
                     self.record(self.clock.now, "termination", failure, log)
                     break
-                held = done_since is not None and self.clock.now - done_since >= s.success_hold_s - 1e-9
+                held = done_since is not None and self.clock.now - done_since >= s.success_hold_s - TIME_EPS_S
                 if reached is None and held:
                     reached = self.clock.now
                     self.record(reached, "success_reached", f"the task's success held {s.success_hold_s:g} s", log)

@@ -15,7 +15,9 @@ robot, :class:`ReadyPoseFirst` first moves the TCP to the ready pose, then start
   then the ready pose held while a lagging controller catches up; the inner policy sees none
   of these observations;
 * from the first observation within the tolerance on, every observation and prediction is
-  the inner policy's, which thus starts from the ready pose, as in its demonstrations.
+  the inner policy's, which thus starts from the ready pose, as in its demonstrations; that
+  observation's time is ``started_at``, and the task's time limit counts from it (the inner
+  policy gets the whole episode length on every body).
 
 A floating gripper starts at the ready pose, so for it this changes nothing.
 """
@@ -53,6 +55,11 @@ class ReadyPoseFirst(PolicyWrapper):
         #: time [s] the inner policy took over (None: still moving to the ready pose)
         self.handed_over_at: float | None = None
         self._move: Trajectory | None = None
+
+    @property
+    def started_at(self) -> float | None:
+        """The hand-over: the move to the ready pose is not the policy's time."""
+        return self.handed_over_at
 
     def reset(self, seed: int) -> None:
         super().reset(seed)

@@ -33,6 +33,17 @@ def check_observation_spec(subject) -> None:
         assert len(size) == 2 and all(int(s) > 0 for s in size), f"camera {name}: size must be (height, width) px"
 
 
+@check("policies")
+def check_started_at_is_a_time_or_none(subject) -> None:
+    """The task's time limit counts from ``started_at``: a time [s] >= 0, or None (not yet)."""
+    policy = subject.instance
+    policy.reset(0)
+    start = policy.started_at
+    assert start is None or (isinstance(start, (int, float)) and np.isfinite(start) and start >= 0.0), (
+        f"started_at must be None or a time >= 0 s on the run's clock, got {start!r}"
+    )
+
+
 @check("policies", only_if=lambda s: not s.instance.observation_spec.privileged)
 def check_predict_returns_a_future_trajectory(subject) -> None:
     """Policies that need a task's privileged state are checked by their task's episode tests."""

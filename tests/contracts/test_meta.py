@@ -84,3 +84,33 @@ def test_every_check_can_fail_on_a_broken_plugin():
             "check_camera_to_tcp_transform": "x", "check_default_pose_within_limits": "y",
             "check_joint_names_unique": "z",
         })
+
+
+def test_a_policy_with_a_negative_start_fails_its_check():
+    """The policy suite catches a ``started_at`` before the clock's zero."""
+    import numpy as np
+    import pytest
+    from pydantic import BaseModel
+
+    from core.interfaces.policy import TrajectoryPolicy
+    from core.registry import PluginEntry
+    from core.runtime.ready_pose import ReadyPoseFirst
+    from core.testing.runner import ContractFailure, run_checks
+    from core.trajectory import Trajectory
+
+    class Hold(TrajectoryPolicy):
+        def predict(self, obs):
+            return Trajectory.hold(obs.t, obs.T_task_tcp, obs.gripper_width)
+
+    class StartsBeforeTheClock(ReadyPoseFirst):
+        @property
+        def started_at(self):
+            return -1.0
+
+    class NoOptions(BaseModel):
+        pass
+
+    entry = PluginEntry(kind="policies", name="starts_before_the_clock", options=NoOptions, origin="test",
+                        factory=lambda o, c: StartsBeforeTheClock(Hold(), np.eye(4)))  # fmt: skip
+    with pytest.raises(ContractFailure, match="check_started_at_is_a_time_or_none"):
+        run_checks(entry, default_registry())

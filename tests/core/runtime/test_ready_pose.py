@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -10,7 +12,7 @@ from hypothesis import strategies as st
 from core import geometry as geo
 from core.config import parse_config, resolve
 from core.errors import ConfigError
-from core.interfaces.policy import ObservationSpec, TrajectoryPolicy
+from core.interfaces.policy import ObservationSpec, PolicyWrapper, TrajectoryPolicy
 from core.registry import default_registry
 from core.runtime.episode import Episode, EpisodeSettings
 from core.runtime.ready_pose import MIN_MOVE_S, ReadyPoseFirst
@@ -115,9 +117,31 @@ def test_a_fixed_arm_reaches_the_ready_pose_before_the_policy_starts():
     episode.reset()
     start = episode.true_T_task_tcp()
     assert np.linalg.norm(start[:3, 3] - READY[:3, 3]) > 0.1
-    episode.run()
-    assert parts.policy.handed_over_at is not None and parts.policy.handed_over_at < 3.0
+    result = episode.run()
+    assert parts.policy.handed_over_at is not None and 0.5 < parts.policy.handed_over_at < 3.0
     assert np.linalg.norm(first["T"][:3, 3] - parts.task.ready_tcp_pose()[:3, 3]) < 0.015
+    # the policy gets the whole episode length: the time limit counts from the hand-over
+    assert parts.policy.started_at == parts.policy.handed_over_at
+    assert result.termination == "time_limit"
+    assert result.duration_s == pytest.approx(parts.policy.handed_over_at + 4.0, abs=1e-9)
+
+
+class _NeverStarts(_Recorder):
+    @property
+    def started_at(self) -> float | None:
+        return None
+
+
+def test_the_time_limit_counts_from_the_policys_start_and_is_capped_at_twice_the_length():
+    """A policy that starts at once gets the episode length; wrappers forward the inner
+    policy's start; one that never starts ends the episode at twice the length."""
+    assert _Recorder().started_at == 0.0
+    resolved = resolve(parse_config(_cup_config("umi_gripper")), default_registry())
+    for policy, length in ((_Recorder(), 1.0), (_NeverStarts(), 2.0)):
+        parts = replace(build_parts(resolved, 0), policy=policy)
+        assert PolicyWrapper(policy).started_at == policy.started_at
+        result = Episode(parts, EpisodeSettings(seed=0, episode_length_s=1.0)).run()
+        assert result.termination == "time_limit" and result.duration_s == pytest.approx(length, abs=1e-9)
 
 
 def test_a_task_without_a_ready_pose_refuses_the_option():
