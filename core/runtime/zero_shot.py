@@ -85,8 +85,7 @@ def table(rows: list[dict[str, object]], title: str) -> Table:
         interval = "-" if low is None or high is None else f"{100 * low:.0f}-{100 * high:.0f}"
         reached = "-" if r.get("reached_rate") is None else f"{100 * r['reached_rate']:.1f}"
         t.add_row(str(r["embodiment"]), str(r["controller"]), str(r["episodes"]), f"{100 * r['success_rate']:.1f}",
-                  interval, reached, f"{100 * r['survival_rate']:.1f}",
-                  f"{r['position_error_cm']:.2f}",
+                  interval, reached, f"{100 * r['survival_rate']:.1f}", f"{r['position_error_cm']:.2f}",
                   f"{r['orientation_error_deg']:.2f}", str(r.get("policy_fault_episodes", 0)))  # fmt: skip
     return t
 
