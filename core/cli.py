@@ -106,6 +106,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     from core.runtime.run import episode_line, outcome, run_episodes
 
     config = load_config(args.config)
+    if args.seed is not None:
+        config = config.with_run(seed=args.seed)
     resolved = resolve(config, _registry(), source=str(args.config))
     n = args.episodes or config.run.episodes
     out = Path(args.output) if args.output else config.run.output_dir
@@ -172,6 +174,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run the episodes of a TOML run config")
     run.add_argument("config", type=Path, help="run config (.toml), see configs/")
     run.add_argument("--episodes", type=int, help="override the number of episodes")
+    run.add_argument("--seed", type=int, help="seed of the first episode (default: the config's [run] seed)")
     run.add_argument("--output", help="override the output folder")
     run.add_argument("--video", help="also record episode 0 to this MP4 file")
     run.set_defaults(func=cmd_run)

@@ -92,6 +92,14 @@ class RunConfig(BaseModel):
     #: safety-layer thresholds; unset fields take the embodiment's overrides, then the defaults
     safety: dict[str, Any] = Field(default_factory=dict)
 
+    def with_run(self, **fields: Any) -> RunConfig:
+        """This config with the given ``[run]`` fields replaced, validated as in a file."""
+        try:
+            run = RunSection.model_validate({**self.run.model_dump(), **fields})
+        except ValidationError as exc:
+            raise ConfigError(_format_validation(exc, "[run] override")) from None
+        return self.model_copy(update={"run": run})
+
 
 def _format_validation(exc: ValidationError, source: str) -> str:
     lines = [f"{source}: invalid run config:"]

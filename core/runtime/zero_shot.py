@@ -37,10 +37,14 @@ def on_embodiment(config: RunConfig, name: str) -> RunConfig:
 
 
 def zero_shot(config_path: Path, embodiments: tuple[str, ...], episodes: int | None, output: Path | None,
-              console: Console | None = None) -> list[dict[str, object]]:
+              console: Console | None = None, seed: int | None = None) -> list[dict[str, object]]:
+    """One table row per embodiment (see the module docstring); ``seed``: the first episode's
+    seed instead of the config's."""
     console = console or make_console()
     registry = default_registry()
     base = load_config(config_path)
+    if seed is not None:
+        base = base.with_run(seed=seed)
     rows: list[dict[str, object]] = []
     for name in embodiments:
         config = on_embodiment(base, name)
@@ -114,6 +118,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("config", type=Path, help="run config whose embodiment line is swapped")
     parser.add_argument("--embodiments", default=",".join(DEFAULT_EMBODIMENTS), help="comma-separated names")
     parser.add_argument("--episodes", type=int, help="episodes per embodiment (default: the config's)")
+    parser.add_argument("--seed", type=int, help="seed of the first episode (default: the config's [run] seed)")
     parser.add_argument("--output", type=Path, help="output folder (default: the config's)")
     parser.add_argument("--csv", type=Path, help="also write the table as CSV")
 
@@ -121,7 +126,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     console = make_console()
     names = tuple(n.strip() for n in args.embodiments.split(",") if n.strip())
-    rows = zero_shot(args.config, names, args.episodes, args.output, console)
+    rows = zero_shot(args.config, names, args.episodes, args.output, console, seed=args.seed)
     console.print(table(rows, f"zero-shot: {args.config}"))
     for line in failure_lines(rows):
         console.print(line)

@@ -43,6 +43,11 @@ def test_run_prints_a_summary_and_writes_logs(tmp_path, capsys):
     assert (tmp_path / "episode_000.mcap").stat().st_size > 10_000
 
 
+def test_run_seed_overrides_the_configs_first_seed(tmp_path, capsys):
+    assert main(["run", "configs/reach_umi_gripper.toml", "--episodes", "1", "--seed", "7", "--output", str(tmp_path)]) == 0
+    assert "  umi_gripper 1/1 seed 7: success, " in capsys.readouterr().out
+
+
 def test_the_run_summary_counts_episodes_with_policy_faults():
     from rich.console import Console
 

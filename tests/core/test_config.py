@@ -116,6 +116,14 @@ def test_run_options_default_to_the_time_limit_and_linear_interpolation(tmp_path
     assert run.end_on_success
 
 
+def test_with_run_replaces_run_fields_and_validates_them(tmp_path):
+    config = load_config(write(tmp_path, GOOD))
+    assert config.with_run(seed=1000).run.seed == 1000 and config.run.seed == 5
+    assert config.with_run(seed=1000).run.episodes == 2
+    with pytest.raises(ConfigError, match=r"(?s)\[run\] override: invalid run config:.*\[episodes\] Input should be greater than or equal to 1"):
+        config.with_run(episodes=0)
+
+
 def test_unknown_plugin_lists_valid_names(tmp_path):
     cfg = load_config(write(tmp_path, GOOD.replace('name = "umi_gripper"', 'name = "umi_grippr"')))
     with pytest.raises(ConfigError) as err:

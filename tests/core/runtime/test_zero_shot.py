@@ -54,9 +54,10 @@ def test_zero_shot_prints_the_reasons_and_writes_them_to_the_csv(tmp_path, capsy
     config.write_text(text)
     out_csv = tmp_path / "table.csv"
     argv = ["zero-shot", str(config), "--embodiments", "umi_gripper", "--episodes", "1", "--output", str(tmp_path),
-            "--csv", str(out_csv)]  # fmt: skip
+            "--csv", str(out_csv), "--seed", "3"]  # fmt: skip
     assert main(argv) == 0
     printed = capsys.readouterr().out
+    assert "umi_gripper 1/1 seed 3: " in printed  # --seed replaced the config's seed 0
     assert "umi_gripper failures: " in printed and "cup not centred on the saucer 1" in printed
     (row,) = csv.DictReader(out_csv.open())
     assert row["embodiment"] == "umi_gripper" and float(row["success_rate"]) == 0.0
