@@ -120,7 +120,8 @@ def test_with_run_replaces_run_fields_and_validates_them(tmp_path):
     config = load_config(write(tmp_path, GOOD))
     assert config.with_run(seed=1000).run.seed == 1000 and config.run.seed == 5
     assert config.with_run(seed=1000).run.episodes == 2
-    with pytest.raises(ConfigError, match=r"(?s)\[run\] override: invalid run config:.*\[episodes\] Input should be greater than or equal to 1"):
+    expected = r"(?s)\[run\] override: invalid run config:.*\[episodes\] Input should be greater than or equal to 1"
+    with pytest.raises(ConfigError, match=expected):
         config.with_run(episodes=0)
 
 
