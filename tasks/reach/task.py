@@ -1,8 +1,10 @@
 """``reach``: follow given target poses; success = the TCP ends within tolerance of the goal.
 
 Task frame: the world origin on the floor, z up. The goal is the last waypoint of the
-``targets`` trajectory file (see :mod:`core.trajectory_io`). The gripper starts at the
-file's first waypoint; robots start in their default pose at the origin.
+``targets`` trajectory file (see :mod:`core.trajectory_io`), due at that waypoint's time: before
+it, the TCP near the goal is not a success (a path that starts where it ends is not done at
+its start). The gripper starts at the file's first waypoint; robots start in their default
+pose at the origin.
 """
 
 from __future__ import annotations
@@ -43,6 +45,8 @@ class ReachTask(Task):
         self._tcp_site = model.site("tcp").id
 
     def success(self, model: mujoco.MjModel, data: mujoco.MjData) -> bool:
+        if data.time < self.targets.end - 1e-9:  # the goal is not due yet
+            return False
         T_tcp = geo.make_transform(data.site_xmat[self._tcp_site].reshape(3, 3), data.site_xpos[self._tcp_site])
         T_tcp = geo.invert_transform(self.T_world_task) @ T_tcp
         dp = np.linalg.norm(T_tcp[:3, 3] - self.goal[:3, 3])

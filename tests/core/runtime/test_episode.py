@@ -38,6 +38,9 @@ def test_reach_episode_succeeds_and_tracks(resolved, tmp_path):
     assert result.duration_s == pytest.approx(11.0, abs=0.01)
     assert result.position_error < 0.01  # m: the hand lags the 0.1 m/s square by a few mm
     assert result.orientation_error < 0.02  # rad
+    # the square starts where it ends: its success is only reached once the goal is due (8 s in
+    # the file, after the replay's approach), not at the start
+    assert 8.5 < result.success_reached_s < result.duration_s
 
 
 def test_on_start_attaches_probes_to_each_episode_before_it_runs(resolved, tmp_path):
