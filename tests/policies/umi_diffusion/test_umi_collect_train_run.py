@@ -14,7 +14,9 @@ def test_collect_train_and_run(tmp_path, capsys):
     config = tmp_path / "demo.toml"
     config.write_text(open("configs/reach_umi_gripper.toml").read().replace("[run]", "[run]\nepisode_length_s = 1.0"))
     data = tmp_path / "demos.zarr"
-    assert main(["collect", str(config), str(data), "--episodes", "2", "--fps", "20", "--image-size", "32"]) == 0
+    # 1 s of the 8 s square: the reach goal is not due, so the episodes fail and are kept on request
+    assert main(["collect", str(config), str(data), "--episodes", "2", "--fps", "20", "--image-size", "32",
+                 "--keep-failures"]) == 0  # fmt: skip
     root = zarr.open(str(data), mode="r")
     assert list(root["meta/episode_ends"][:]) == [21, 42]  # frames at 0, 0.05, ..., 1.0 s
     assert root["data/camera0_rgb"].shape == (42, 32, 32, 3)
