@@ -23,7 +23,8 @@ class UmiDiffusionOptions(BaseModel):
     augmentation: Literal["umi", "deterministic"] = Field(
         "umi",
         description="image transform at inference: 'umi' = random 95 % crop + resize + colour jitter, as "
-        "UMI's encoder does even in eval mode (quirk); 'deterministic' = centre crop + resize",
+        "UMI's encoder does even in eval mode (quirk); 'deterministic' = centre crop + resize, for checkpoints whose "
+        "U-Net trained on a frozen encoder's centre-crop features (train-policy's, the shipped one: 0 of 150 with 'umi')",
     )
     seed: int | None = Field(None, description="seed of the diffusion noise and the augmentation; None: the episode seed")
     initial_noise: Literal["fresh", "episode", "zero"] = Field(
