@@ -123,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
     base = load_config(args.config)
     run = {"seed": args.seed} | ({"smoothing_window_s": args.smoothing_window_s} if args.smoothing_window_s else {})
     config = on_embodiment(base, args.embodiment)
-    config = config.model_copy(update={"run": config.run.model_copy(update=run)})
+    config = config.with_run(**run)
     records: list[dict[str, list]] = []
 
     def on_start(k, episode):

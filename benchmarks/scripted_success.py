@@ -43,8 +43,8 @@ TASKS = {
 def measure(task: str, config: Path, episodes: int, seed: int) -> dict[str, float]:
     cfg = load_config(config)
     task_choice = cfg.task if cfg.task.name == task else PluginChoice(name=task)
-    run = cfg.run.model_copy(update={"log_mcap": False, "seed": seed, "episodes": episodes})
-    cfg = cfg.model_copy(update={"run": run, "task": task_choice, "policy": PluginChoice(name="scripted")})
+    cfg = cfg.with_run(log_mcap=False, seed=seed, episodes=episodes)
+    cfg = cfg.model_copy(update={"task": task_choice, "policy": PluginChoice(name="scripted")})
     resolved = resolve(cfg, default_registry(), str(config))
     failures: list[str] = []
 

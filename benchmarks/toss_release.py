@@ -39,8 +39,8 @@ CONFIGS = ("configs/toss_umi_gripper.toml", "configs/toss_ur5e.toml", "configs/t
 
 def measure(config: Path, episodes: int, seed: int) -> dict:
     cfg = load_config(config)
-    run = cfg.run.model_copy(update={"log_mcap": False, "seed": seed, "episodes": episodes})
-    cfg = cfg.model_copy(update={"run": run, "policy": PluginChoice(name="scripted")})
+    cfg = cfg.with_run(log_mcap=False, seed=seed, episodes=episodes)
+    cfg = cfg.model_copy(update={"policy": PluginChoice(name="scripted")})
     resolved = resolve(cfg, default_registry(), str(config))
     probes: list[ReleaseProbe] = []
     planned: list[float] = []

@@ -58,8 +58,9 @@ def capture(config_path: str, embodiment: str, seed: int, hidden: tuple[str, ...
     ``hidden`` are made transparent first (a diagnosis: what the policy does without them)."""
     base = load_config(config_path)
     config = on_embodiment(base, embodiment)
-    run = config.run.model_copy(update={"seed": seed, "episode_length_s": HANDOVER_TIMEOUT_S})
-    config = config.model_copy(update={"run": run})
+    # the time limit counts from the hand-over, and an episode whose policy never starts ends at
+    # twice its length: HANDOVER_TIMEOUT_S for the move, at most half of it after the hand-over
+    config = config.with_run(seed=seed, episode_length_s=HANDOVER_TIMEOUT_S / 2)
     resolved = resolve(config, default_registry())
     captured: list[Handover] = []
     inner_of: list = []

@@ -223,7 +223,7 @@ def test_an_episode_ends_when_the_robot_falls(tmp_path):
     from core.runtime.run import run_episodes
 
     cfg = load_config("configs/cup_go2_arx5.toml")
-    cfg = cfg.model_copy(update={"run": cfg.run.model_copy(update={"log_mcap": False, "episode_length_s": 4.0})})
+    cfg = cfg.with_run(log_mcap=False, episode_length_s=4.0)
     resolved = resolve(cfg, default_registry(), "cup")
 
     def shove(episode):  # 400 N sideways on the base for 0.3 s, from t = 0.5 s

@@ -53,8 +53,8 @@ def _replay(ds, inputs=None, episode_length_s=None, **options):
     cfg = load_config(CONFIG)
     opts = {"checkpoint": CHECKPOINT, "augmentation": "deterministic", "num_threads": 1} | options
     # the hand-held gripper starts at the ready pose: no move first, the policy object is the plugin's own
-    cfg = cfg.model_copy(update={"run": cfg.run.model_copy(update={"seed": SEED, "start_at_ready_pose": False}),
-                                 "policy": PluginChoice(name="umi_diffusion", options=opts)})  # fmt: skip
+    cfg = cfg.with_run(seed=SEED, start_at_ready_pose=False)
+    cfg = cfg.model_copy(update={"policy": PluginChoice(name="umi_diffusion", options=opts)})
     resolved = resolve(cfg, default_registry(), source=CONFIG)
     parts = build_parts(resolved, SEED)
     policy = parts.policy
