@@ -26,7 +26,7 @@ waypoint. Between waypoints, ``interpolation`` says how:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 from typing import Literal
 
@@ -192,25 +192,23 @@ class Trajectory:
     def resample(self, times: np.ndarray) -> Trajectory:
         """Waypoints at the given (strictly increasing) times."""
         p, q, g = self.sample(times)
-        return Trajectory(times, p, q, g, self.frame, self.interpolation)
+        return replace(self, times=times, positions=p, quats=q, gripper=g)
 
     def after(self, t: float) -> Trajectory | None:
         """Waypoints strictly later than ``t``, or ``None`` if there are none."""
         keep = self.times > t
         if not np.any(keep):
             return None
-        return Trajectory(self.times[keep], self.positions[keep], self.quats[keep], self.gripper[keep], self.frame,
-                          self.interpolation)  # fmt: skip
+        return replace(self, times=self.times[keep], positions=self.positions[keep], quats=self.quats[keep],
+                       gripper=self.gripper[keep])  # fmt: skip
 
     def shifted(self, dt: float) -> Trajectory:
         """The same trajectory ``dt`` seconds later."""
-        return Trajectory(self.times + dt, self.positions, self.quats, self.gripper, self.frame, self.interpolation)
+        return replace(self, times=self.times + dt)
 
     def interpolated(self, interpolation: Interpolation) -> Trajectory:
         """The same waypoints, sampled by ``interpolation`` between them."""
-        if interpolation == self.interpolation:
-            return self
-        return Trajectory(self.times, self.positions, self.quats, self.gripper, self.frame, interpolation)
+        return self if interpolation == self.interpolation else replace(self, interpolation=interpolation)
 
     @classmethod
     def hold(cls, t: float, T: np.ndarray, gripper: float, frame: str = "task") -> Trajectory:
