@@ -38,6 +38,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from core.errors import CompatibilityError, ConfigError, UnknownPluginError
 from core.registry import BuildContext, PluginEntry, Registry
 from core.runtime.safety import SafetyConfig
+from core.tcp_response import TcpResponse
 from core.toml_file import read_toml
 from core.trajectory import Interpolation
 
@@ -76,6 +77,11 @@ class RunSection(BaseModel):
     start_at_ready_pose: bool = Field(
         False, description="move the TCP to the task's ready pose before the policy starts (a policy trained on "
         "hand-held demonstrations, run on a robot that starts elsewhere; see core.runtime.ready_pose)"
+    )
+    tcp_response_of: str | None = Field(
+        None, description="an embodiment plugin (e.g. 'umi_gripper', the body the policy was trained on): every other "
+        "embodiment's tracked target first runs through that body's TCP response, so it follows the policy's "
+        "trajectories as that body would (core.tcp_response); no effect on that embodiment itself"
     )
 
 
@@ -150,6 +156,8 @@ class ResolvedRun:
     odometry: ResolvedPlugin
     policy: ResolvedPlugin
     task: ResolvedPlugin
+    #: the response the tracked target runs through (``[run] tcp_response_of``), None: none
+    tcp_response: TcpResponse | None = None
 
 
 def _lookup(registry: Registry, kind: str, choice: PluginChoice, source: str) -> ResolvedPlugin:
@@ -188,4 +196,21 @@ def resolve(config: RunConfig, registry: Registry, source: str = "<config>") -> 
                 f"{', '.join(sorted(c.value for c in provided)) or 'nothing'}); "
                 "choose an embodiment that has it, e.g. one listed by `mobilize plugins list`"
             )
-    return ResolvedRun(config, embodiment, controller, odometry, policy, task)
+    response = _tcp_response(config, embodiment, registry, source)
+    return ResolvedRun(config, embodiment, controller, odometry, policy, task, response)
+
+
+def _tcp_response(config: RunConfig, embodiment: ResolvedPlugin, registry: Registry, source: str) -> TcpResponse | None:
+    """The response ``[run] tcp_response_of`` names, or None (unset, or the run's own embodiment)."""
+    name = config.run.tcp_response_of
+    if name is None or name == embodiment.entry.name:
+        return None
+    reference = _lookup(registry, "embodiments", PluginChoice(name=name), f"{source} [run] tcp_response_of")
+    response = reference.build(BuildContext()).tcp_response()
+    if response is None:
+        raise ConfigError(
+            f"{source}: [run] tcp_response_of = {name!r}: that embodiment declares no TCP response (it tracks its "
+            "targets stiffly, so there is nothing to reproduce); name a compliant body such as 'umi_gripper', or "
+            "remove the option"
+        )
+    return response

@@ -17,6 +17,10 @@ Invariants every embodiment keeps (checked by :mod:`core.testing.embodiment`):
 * ``make_actuator(model, data)`` returns the low-level loop that turns a ``JointCommand`` into
   ``data.ctrl`` / torques at the physics rate (gains, motor delay and torque clips live there).
 * The gripper width range is ``gripper_range`` [m].
+* ``tcp_response()`` says how the TCP follows its targets when that is not stiffly (a hand-held
+  gripper on an impedance: :class:`core.tcp_response.TcpResponse`), so that a run can make
+  another body respond the same way (``[run] tcp_response_of``); ``None``: it tracks them
+  stiffly.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ import mujoco
 import numpy as np
 
 from core.capabilities import Capability
+from core.tcp_response import TcpResponse
 from core.values import JointCommand, RobotState
 
 
@@ -96,6 +101,11 @@ class Embodiment(ABC):
     @abstractmethod
     def make_actuator(self, model: mujoco.MjModel, data: mujoco.MjData) -> SimActuator:
         """The low-level loop for a compiled scene that contains this robot."""
+
+    def tcp_response(self) -> TcpResponse | None:
+        """How the TCP follows its targets in free space, or ``None``: stiffly, as a position-
+        controlled arm does (the default). See :mod:`core.tcp_response`."""
+        return None
 
     def safety_overrides(self) -> dict[str, object]:
         """Safety-layer thresholds this embodiment needs (see :class:`core.runtime.safety.SafetyConfig`)."""

@@ -9,9 +9,10 @@ Per physics tick (200 Hz):
    available ``policy_latency_s`` later (simulated inference time), is put into the task
    frame and merged into the :class:`~core.trajectory.TrajectoryBuffer`;
 3. when the controller is due (its ``rate_hz``), odometry is read, the buffer is sampled at the
-   controller's preview offsets, the :class:`~core.runtime.safety.SafetyLayer` checks the
-   inputs, and the command goes to the embodiment's actuator (which applies its own delay);
-   the embodiment is asked whether the robot has fallen (``fall_reason``);
+   controller's preview offsets (with ``tcp_response``, run through that response first,
+   :mod:`core.tcp_response`; a hold restarts it at the measured TCP), the
+   :class:`~core.runtime.safety.SafetyLayer` checks the inputs, and the command goes to the
+   embodiment's actuator (which applies its own delay); the embodiment is asked whether the robot has fallen (``fall_reason``);
 4. the actuator writes ``data.ctrl`` and MuJoCo steps; the task's ``failure`` or a fall ends
    the episode early, with that reason as its termination; the time limit is the episode
    length after the policy's ``started_at`` (a robot's move to the ready pose is not counted;
@@ -47,8 +48,9 @@ from core.runtime.metrics import EpisodeResult, TrackingMetrics
 from core.runtime.safety import SafetyConfig, SafetyLayer
 from core.sim.cameras import CameraRig
 from core.sim.scene import compile_scene
+from core.tcp_response import TcpResponse, TcpResponseFilter
 from core.trajectory import Interpolation, Trajectory, TrajectoryBuffer
-from core.values import CameraFrame, Observation
+from core.values import CameraFrame, Observation, OdometryReading, PreviewTargets, RobotState
 
 #: times closer than this [s] count as equal (the time limit against the clock's ticks)
 TIME_EPS_S = 1e-9
@@ -70,6 +72,8 @@ class EpisodeSettings:
     log_path: Path | None = None
     log_images: bool = True
     safety: SafetyConfig | None = None
+    #: run the tracked target through this body's response first (:mod:`core.tcp_response`)
+    tcp_response: TcpResponse | None = None
 
 
 @dataclass
@@ -96,6 +100,8 @@ class Episode:
         self.metrics = TrackingMetrics()
         safety = settings.safety or SafetyConfig.model_validate(parts.embodiment.safety_overrides())
         self.safety = SafetyLayer(safety, parts.embodiment)
+        self.response = (None if settings.tcp_response is None else
+                         TcpResponseFilter(settings.tcp_response, 1.0 / parts.controller.rate_hz))  # fmt: skip
         self.T_task_world = geo.invert_transform(parts.task.T_world_task)
         self.cameras = CameraRig(self.model, parts.policy.observation_spec.cameras)
         self._pending: deque[tuple[float, Trajectory]] = deque()
@@ -134,6 +140,8 @@ class Episode:
         p.policy.reset(self.settings.seed)
         self.buffer.reset()
         self.safety.reset()
+        if self.response is not None:
+            self.response.reset()
 
     def observation(self, t: float, state, odometry) -> Observation:
         T_task_tcp = odometry.T_task_base @ state.T_base_tcp
@@ -165,6 +173,17 @@ class Episode:
         if not self.events or self.events[-1][2] != reason:
             self.record(obs.t, "policy_fault", reason, log)
         return None
+
+    def _respond(self, preview: PreviewTargets | None, state: RobotState,
+                 reading: OdometryReading) -> PreviewTargets | None:  # fmt: skip
+        """The preview through the settings' TCP response, started at the measured TCP; no
+        preview or an invalid reading resets it (the controller then holds)."""
+        if preview is None or not reading.valid:
+            self.response.reset()
+            return preview
+        if self.response.T is None:
+            self.response.start(reading.T_task_base @ state.T_base_tcp)
+        return self.response.step(preview)
 
     def run(self) -> EpisodeResult:
         p, s = self.parts, self.settings
@@ -218,10 +237,14 @@ class Episode:
                     state = state or self.actuator.read_state(t)
                     reading = p.odometry.read(t)
                     preview = self.buffer.preview(t, p.controller.preview_offsets)
+                    if self.response is not None:
+                        preview = self._respond(preview, state, reading)
                     decision = self.safety.check(state, reading, preview)
                     if decision.intervention:
                         self.record(t, "safety", decision.reason, log)
                     if decision.hold:
+                        if self.response is not None:
+                            self.response.reset()
                         command = self.safety.hold_command(state)
                     else:
                         command = self.safety.limit(p.controller.step(state, reading, decision.preview), state)

@@ -70,6 +70,7 @@ def run_episodes(
             safety=safety,
             log_path=out / f"episode_{k:03d}.mcap" if cfg.log_mcap else None,
             log_images=cfg.log_images,
+            tcp_response=resolved.tcp_response,
         )
         episode = Episode(parts, settings)
         recorder = None

@@ -112,3 +112,68 @@ def check_gripper_reaches_width(subject) -> None:
         mujoco.mj_step(model, data)
     width = act.read_state(data.time).gripper_width
     assert abs(width - target) < 0.005, f"gripper width {width:.4f} m after 1 s, commanded {target:.4f} m"
+
+
+@check("embodiments")
+def check_tcp_response_is_none_or_a_response(subject) -> None:
+    from core.tcp_response import TcpResponse
+
+    response = subject.instance.tcp_response()
+    assert response is None or isinstance(response, TcpResponse), (
+        f"tcp_response() must return a core.tcp_response.TcpResponse or None (stiff), got {type(response).__name__}"
+    )
+
+
+def declared_response_gaps(emb, step: np.ndarray, seconds: float = 0.4) -> tuple[np.ndarray, np.ndarray]:
+    """``(position gaps (n,) [m], angle gaps (n,) [rad])``, one per physics step, between a
+    floating body given the TCP target ``step`` (4, 4) in its base frame from rest and its
+    declared :meth:`tcp_response` run on the same held target."""
+    from core.tcp_response import TcpResponseFilter
+    from core.values import JointCommand, PreviewTargets
+
+    model, data = floor_scene(emb)
+    act = emb.make_actuator(model, data)
+    q0 = emb.default_joint_positions()
+    width = emb.gripper_range[1]
+    act.set_joint_positions(q0, width)
+    act.reset(q0, width)
+    T0 = act.read_state(0.0).T_base_tcp
+    target = T0 @ step
+    p, quat = geo.transform_to_pose(target)
+    n = emb.num_joints
+    act.set_command(JointCommand(0.0, np.concatenate([p, quat]), np.zeros(n), np.zeros(n), width))
+    response = TcpResponseFilter(emb.tcp_response(), model.opt.timestep)
+    response.start(T0)
+    preview = PreviewTargets(now=0.0, times=np.zeros(1), T_task_tcp=target[None], gripper_width=np.array([width]))
+    gaps = []
+    for _ in range(int(seconds / model.opt.timestep)):
+        act.apply()
+        mujoco.mj_step(model, data)
+        T_body = act.read_state(data.time).T_base_tcp
+        T_model = response.step(preview).T_task_tcp[0]
+        gaps.append((np.linalg.norm(T_body[:3, 3] - T_model[:3, 3]), geo.geodesic_angle(T_body[:3, :3], T_model[:3, :3])))
+    return tuple(np.array(gaps).T)
+
+
+#: the steps the declared response is checked on (TCP frame): a move and a turn about the fingers
+RESPONSE_STEP_M = np.array([0.02, -0.01, 0.015])
+RESPONSE_TURN_RAD = 0.15
+
+
+@check("embodiments", when=Capability.FLOATING, only_if=lambda s: s.instance.tcp_response() is not None)
+def check_declared_tcp_response_is_followed(subject) -> None:
+    """A floating body (its joints are the TCP pose, ``x y z qw qx qy qz``) that declares a
+    response moves as it says: a 2.7 cm step within 8 % of it, a 0.15 rad turn within 12 %
+    (each alone: a step of both also tilts a body whose force acts away from its centre of mass)."""
+    emb = subject.instance
+    position_gap, _ = declared_response_gaps(emb, geo.make_transform(np.eye(3), RESPONSE_STEP_M))
+    step = float(np.linalg.norm(RESPONSE_STEP_M))
+    assert position_gap.max() < 0.08 * step, (
+        f"after a {100 * step:.1f} cm step target the TCP is up to {100 * position_gap.max():.2f} cm from where "
+        f"its declared response {emb.tcp_response()} puts it: declare the response it has"
+    )
+    _, angle_gap = declared_response_gaps(emb, geo.make_transform(geo.rotvec_to_matrix(np.array([0, 0, RESPONSE_TURN_RAD]))))
+    assert angle_gap.max() < 0.12 * RESPONSE_TURN_RAD, (
+        f"after a {RESPONSE_TURN_RAD} rad turn target the TCP is up to {angle_gap.max():.3f} rad from its declared "
+        f"response {emb.tcp_response()}: declare the response it has"
+    )

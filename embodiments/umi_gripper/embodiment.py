@@ -15,6 +15,7 @@ import numpy as np
 from core import geometry as geo
 from core.capabilities import Capability
 from core.interfaces.embodiment import Embodiment
+from core.tcp_response import TcpResponse
 from embodiments.umi_gripper.config import UmiGripperOptions
 from embodiments.umi_gripper.geometry import GRIPPER_MAX_WIDTH, T_CAMERA_TCP, add_umi_gripper
 
@@ -54,6 +55,23 @@ class UmiGripper(Embodiment):
     def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
         e = WORKSPACE_HALF_EXTENT_M
         return np.array([-e, -e, -e, -1, -1, -1, -1.0]), np.array([e, e, e, 1, 1, 1, 1.0])
+
+    def tcp_response(self) -> TcpResponse:
+        """The hand's impedance on the gripper's mass and its inertia about the TCP (the free
+        body's origin; the mean of the three axes), from the compiled model."""
+        model = self.build_spec().compile()
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        dof = int(model.joint("umi_hand_free").dofadr[0])
+        M = np.zeros((model.nv, model.nv))
+        mujoco.mj_fullM(model, data, M)
+        o = self.options
+        return TcpResponse.of_impedance(
+            mass_kg=float(model.body_subtreemass[model.body(self.base_body).id]),
+            stiffness_n_m=o.position_stiffness, damping_n_s_m=o.position_damping,
+            inertia_kg_m2=float(np.mean(np.diag(M[dof + 3 : dof + 6, dof + 3 : dof + 6]))),
+            rotation_stiffness_nm_rad=o.rotation_stiffness, rotation_damping_nm_s_rad=o.rotation_damping,
+        )
 
     def make_actuator(self, model: mujoco.MjModel, data: mujoco.MjData):
         from embodiments.umi_gripper.actuator import HandActuator

@@ -114,3 +114,28 @@ def test_a_policy_with_a_negative_start_fails_its_check():
                         factory=lambda o, c: StartsBeforeTheClock(Hold(), np.eye(4)))  # fmt: skip
     with pytest.raises(ContractFailure, match="check_started_at_is_a_time_or_none"):
         run_checks(entry, default_registry())
+
+
+def test_a_body_that_declares_the_wrong_tcp_response_fails_its_check():
+    """The embodiment suite measures a floating body against the response it declares."""
+    from dataclasses import replace
+
+    import pytest
+
+    from core.registry import PluginEntry
+    from core.testing.runner import ContractFailure, run_checks
+    from embodiments.umi_gripper.config import UmiGripperOptions
+    from embodiments.umi_gripper.embodiment import UmiGripper
+
+    class ClaimsTwiceAsFast(UmiGripper):
+        def tcp_response(self):
+            response = super().tcp_response()
+            return replace(response, frequency_hz=2 * response.frequency_hz)
+
+    entry = PluginEntry(
+        kind="embodiments", name="claims_twice_as_fast", factory=lambda o, c: ClaimsTwiceAsFast(o, c),
+        options=UmiGripperOptions, origin="test", capabilities=UmiGripper.capabilities,
+    )
+    with pytest.raises(ContractFailure, match="check_declared_tcp_response_is_followed") as err:
+        run_checks(entry, default_registry())
+    assert "declare the response it has" in str(err.value)

@@ -125,6 +125,26 @@ def test_with_run_replaces_run_fields_and_validates_them(tmp_path):
         config.with_run(episodes=0)
 
 
+def test_tcp_response_of_takes_the_named_body_s_response_for_the_other_bodies(tmp_path):
+    from embodiments.umi_gripper.embodiment import UmiGripper
+
+    text = GOOD.replace("seed = 5", 'seed = 5\ntcp_response_of = "umi_gripper"')
+    config = load_config(write(tmp_path, text))
+    assert resolve(config, default_registry()).tcp_response is None  # the named body itself: unchanged
+    ur5e = config.model_copy(update={"embodiment": config.embodiment.model_copy(update={"name": "ur5e"})})
+    assert resolve(ur5e, default_registry()).tcp_response == UmiGripper().tcp_response()
+    assert resolve(load_config(write(tmp_path, GOOD)), default_registry()).tcp_response is None  # off by default
+
+
+def test_tcp_response_of_a_stiff_or_unknown_body_is_refused(tmp_path):
+    text = GOOD.replace("seed = 5", 'seed = 5\ntcp_response_of = "ur5e"')
+    with pytest.raises(ConfigError, match=r"(?s)tcp_response_of = 'ur5e'.*declares no TCP response.*umi_gripper"):
+        resolve(load_config(write(tmp_path, text)), default_registry(), source="run.toml")
+    text = GOOD.replace("seed = 5", 'seed = 5\ntcp_response_of = "umi_grippr"')
+    with pytest.raises(ConfigError, match=r"(?s)run.toml \[run\] tcp_response_of.*umi_grippr.*umi_gripper"):
+        resolve(load_config(write(tmp_path, text)), default_registry(), source="run.toml")
+
+
 def test_unknown_plugin_lists_valid_names(tmp_path):
     cfg = load_config(write(tmp_path, GOOD.replace('name = "umi_gripper"', 'name = "umi_grippr"')))
     with pytest.raises(ConfigError) as err:

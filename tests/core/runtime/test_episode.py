@@ -43,6 +43,32 @@ def test_reach_episode_succeeds_and_tracks(resolved, tmp_path):
     assert 8.5 < result.success_reached_s < result.duration_s
 
 
+def test_a_stiff_arm_given_the_hand_held_gripper_s_response_follows_the_gripper_s_path():
+    """The reach square on the gripper and on a UR5e, with and without ``tcp_response_of``:
+    after the approach (2 s) the UR5e's TCP keeps to the gripper's path twice as closely."""
+    paths = {}
+    for name, response in (("umi_gripper", None), ("ur5e", None), ("ur5e", "umi_gripper")):
+        config = reach_config(log_mcap=False, tcp_response_of=response)
+        config = config.model_copy(update={"embodiment": config.embodiment.model_copy(update={"name": name})})
+        samples = []
+
+        def probe(k, episode, samples=samples):
+            episode.step_hooks.append(lambda e: samples.append([e.clock.now, *e.true_T_task_tcp()[:3, 3]]))
+
+        summary = run_episodes(resolve(config, default_registry()), episodes=1, on_start=probe)
+        assert summary.results[0].success
+        paths[name, response] = np.array(samples)
+    gripper = paths["umi_gripper", None]
+    after = gripper[:, 0] > 2.0
+
+    def distance(path):
+        return np.linalg.norm(path[after, 1:] - gripper[after, 1:], axis=1).mean()
+
+    stiff, responding = distance(paths["ur5e", None]), distance(paths["ur5e", "umi_gripper"])
+    assert stiff > 0.002  # m: the stiff arm runs ahead of the hand's lag
+    assert responding < 0.6 * stiff
+
+
 def test_on_start_attaches_probes_to_each_episode_before_it_runs(resolved, tmp_path):
     seen, steps = [], []
 
