@@ -102,6 +102,11 @@ class ConvEncoder(nn.Module):
         self.feature_mean.copy_(mean)
         self.feature_std.copy_(std)
 
+    @property
+    def has_feature_statistics(self) -> bool:
+        """Whether the statistics were set (only training on cached features sets them)."""
+        return bool(torch.any(self.feature_mean != 0) or torch.any(self.feature_std != 1))
+
     def raw_features(self, x: torch.Tensor) -> torch.Tensor:
         """The keypoints ``(N, 2C)`` before :meth:`standardise` (what the image alone decides)."""
         size = self.cfg.img_size

@@ -20,11 +20,13 @@ class UmiDiffusionOptions(BaseModel):
     device: str = Field("cpu", description="torch device for inference, e.g. 'cpu' or 'cuda:0'")
     rate_hz: float = Field(5.0, gt=0, le=12, description="prediction rate [Hz] (paper: cup 5, push 10, toss 12)")
     num_inference_steps: int = Field(16, ge=1, le=1000, description="DDIM steps per prediction (UMI: 16)")
-    augmentation: Literal["umi", "deterministic"] = Field(
-        "umi",
+    augmentation: Literal["auto", "umi", "deterministic"] = Field(
+        "auto",
         description="image transform at inference: 'umi' = random 95 % crop + resize + colour jitter, as "
         "UMI's encoder does even in eval mode (quirk); 'deterministic' = centre crop + resize, for checkpoints whose "
-        "U-Net trained on a frozen encoder's centre-crop features (train-policy's, the shipped one: 0 of 150 with 'umi')",
+        "U-Net trained on a frozen encoder's centre-crop features (train-policy's, the shipped one: 0 of 150 with "
+        "'umi'); 'auto' = the transform the checkpoint's U-Net trained with (policies.umi_diffusion.image_transform): "
+        "'deterministic' for those, 'umi' for UMI's own files",
     )
     seed: int | None = Field(None, description="seed of the diffusion noise and the augmentation; None: the episode seed")
     initial_noise: Literal["fresh", "episode", "zero"] = Field(

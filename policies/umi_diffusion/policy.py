@@ -39,6 +39,7 @@ from policies.umi_diffusion.augment import ImageTransform
 from policies.umi_diffusion.config import UmiDiffusionOptions
 from policies.umi_diffusion.consensus import medoid_index
 from policies.umi_diffusion.ddim import DDIMSampler
+from policies.umi_diffusion.image_transform import inference_image_transform
 from policies.umi_diffusion.loader import load_model
 from policies.umi_diffusion.observation import ObservationHistory, assemble_observation
 
@@ -64,7 +65,9 @@ class UmiDiffusionPolicy(TrajectoryPolicy):
         self._generator = torch.Generator(device="cpu")
         self.transform_generator = torch.Generator(device="cpu")
         self.model, self.spec = load_model(options.checkpoint, self.device, options.weights)
-        self.model.obs_encoder.transform = ImageTransform(self.spec.augment, options.augmentation, self.transform_generator)
+        #: the image transform run at inference ("umi" or "deterministic"; see ``augmentation``)
+        self.augmentation = inference_image_transform(options.augmentation, self.spec, self.model, str(options.checkpoint))
+        self.model.obs_encoder.transform = ImageTransform(self.spec.augment, self.augmentation, self.transform_generator)
         self.model.set_num_inference_steps(options.num_inference_steps)
         self._warn_about_the_first_timestep()
         self.model.compile_denoiser(options.denoiser_runtime, batch_size=options.consensus_samples)

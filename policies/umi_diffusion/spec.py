@@ -17,7 +17,7 @@ from dataclasses import asdict, dataclass, field, replace
 import torch
 
 from core.errors import CheckpointError
-from policies.umi_diffusion.augment import AugmentConfig
+from policies.umi_diffusion.augment import MODES, AugmentConfig
 from policies.umi_diffusion.checkpoint import RawCheckpoint
 from policies.umi_diffusion.ddim import SchedulerConfig
 from policies.umi_diffusion.encoder import EncoderConfig, encoder_config, encoder_from_dict, encoder_to_dict
@@ -78,6 +78,10 @@ class PolicySpec:
     weights: str = "ema_model"
     n_action_steps: int | None = None
     frame_rate_hz: float = UMI_FRAME_RATE_HZ
+    #: the image transform the U-Net's training saw, when the checkpoint records it
+    #: (``cfg.training.unet_image_transform``: ``"deterministic"`` for a U-Net trained on a frozen
+    #: encoder's cached centre-crop features, ``train-policy``'s); None: not recorded (UMI's files)
+    unet_image_transform: str | None = None
 
     # --- derived ------------------------------------------------------------------------
 
@@ -133,6 +137,7 @@ class PolicySpec:
             "weights": self.weights,
             "n_action_steps": self.n_action_steps,
             "frame_rate_hz": self.frame_rate_hz,
+            "unet_image_transform": self.unet_image_transform,
             "dt_obs_s": self.obs_dt,
             "dt_action_s": self.action_dt,
         }
@@ -160,6 +165,7 @@ class PolicySpec:
                 weights=d.get("weights", "model"),
                 n_action_steps=d.get("n_action_steps"),
                 frame_rate_hz=float(d.get("frame_rate_hz", UMI_FRAME_RATE_HZ)),
+                unet_image_transform=_image_transform(d.get("unet_image_transform"), "policy spec"),
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise CheckpointError(f"malformed policy spec: {type(exc).__name__}: {exc}") from None
@@ -253,6 +259,7 @@ class PolicySpec:
             normalizer_stats=dict(normalizer_stats or {}),
             weights=weights,
             n_action_steps=get("n_action_steps", None),
+            unet_image_transform=_image_transform(get("training.unet_image_transform", None), source),
         )
         return spec.with_global_cond()
 
@@ -285,6 +292,15 @@ class PolicySpec:
                 f"{self.unet.diffusion_step_embed_dim} + observations {self.unet.global_cond_dim} "
                 f"({', '.join(f'{k.name} {k.horizon}x{k.shape}' for k in self.obs if not k.ignore_by_policy)}) = {want}"
             )
+
+
+def _image_transform(value, source: str) -> str | None:
+    """A recorded ``unet_image_transform``: None or one of :data:`~.augment.MODES`."""
+    if value is None or value in MODES:
+        return value
+    raise CheckpointError(
+        f"{source}: training.unet_image_transform is {value!r}; expected one of {', '.join(MODES)} (or no entry)"
+    )
 
 
 def _obs_key(name: str, attr: dict) -> ObsKey:

@@ -327,6 +327,10 @@ def train_policy(
             if init_from is None:  # (a fine-tuned U-Net keeps the statistics it was trained with)
                 features = standardise_features(model, features)
             cached = CachedSamples(model, ds, features, log=log)
+            # what UMI's keys say of this recipe, and what the U-Net saw (the policy's "auto" reads it)
+            cfg.policy.obs_encoder.frozen = True
+            cfg.training.freeze_encoder = True
+            cfg.training.unet_image_transform = "deterministic"
     ema = copy.deepcopy(model).eval()
     params = [p for p in model.parameters() if p.requires_grad]
     opt = torch.optim.AdamW(params, lr=lr, betas=BETAS, eps=ADAM_EPS, weight_decay=WEIGHT_DECAY)

@@ -136,6 +136,35 @@ def test_unsupported_observation_key_lists_the_supported_ones(tmp_path, tiny_ckp
         load_model(path)
 
 
+def test_auto_augmentation_runs_the_transform_the_u_net_trained_with(tiny_ckpt, tmp_path, caplog):
+    """UMI's own files run UMI's transform; a recorded ``training.unet_image_transform`` is
+    obeyed, survives conversion, and overriding it is warned about; a bad value is refused."""
+    assert _policy(tiny_ckpt, augmentation="auto").augmentation == "umi"
+    weights = read_checkpoint(tiny_ckpt).state_dicts
+    cfg = fixture_cfg()
+    cfg.training.unet_image_transform = "deterministic"
+    path = write_umi_checkpoint(tmp_path / "d.ckpt", cfg, weights)
+    assert _policy(path, augmentation="auto").augmentation == "deterministic"
+    assert _policy(convert(path, tmp_path / "conv"), augmentation="auto").augmentation == "deterministic"
+    with caplog.at_level(logging.WARNING, logger="policies.umi_diffusion.image_transform"):
+        assert _policy(path, augmentation="umi").augmentation == "umi"
+    assert "U-Net trained on 'deterministic' images" in caplog.text and "use augmentation='deterministic'" in caplog.text
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="policies.umi_diffusion.image_transform"):
+        _policy(tiny_ckpt, augmentation="deterministic")  # nothing recorded: no claim to contradict
+    assert caplog.text == ""
+    cfg.training.unet_image_transform = "sharpen"
+    with pytest.raises(CheckpointError, match=r"training.unet_image_transform is 'sharpen'; expected one of umi, "):
+        load_model(write_umi_checkpoint(tmp_path / "s.ckpt", cfg, weights))
+
+
+def test_the_shipped_checkpoint_runs_deterministic_by_default():
+    """Written before the key existed: recognised by its encoder's feature statistics, which only
+    training on cached (centre-crop) features sets."""
+    policy = UmiDiffusionPolicy(UmiDiffusionOptions(checkpoint="policies/umi_diffusion/assets/cup_compact.ckpt"))
+    assert policy.spec.unet_image_transform is None and policy.augmentation == "deterministic"
+
+
 def test_convert_round_trip_gives_identical_outputs(tiny_ckpt, tmp_path):
     out = convert(tiny_ckpt, tmp_path / "conv")
     assert sorted(p.name for p in out.iterdir()) == ["spec.json", "weights.safetensors"]

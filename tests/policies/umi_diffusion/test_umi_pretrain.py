@@ -243,6 +243,20 @@ def test_training_on_a_frozen_encoder_keeps_it_and_writes_a_runnable_checkpoint(
         "a frozen encoder is the same in the model and its EMA")
     std = encoder["obs_encoder.key_model_map.camera0_rgb.feature_std"]
     assert not torch.equal(std, torch.ones_like(std)), "the feature statistics are saved with the weights"
+    # the checkpoint says what the U-Net saw, in UMI's keys and in its own, and "auto" runs that
+    cfg = read_checkpoint(out).cfg
+    assert cfg["policy"]["obs_encoder"]["frozen"] and cfg["training"]["freeze_encoder"]
+    assert cfg["training"]["unet_image_transform"] == "deterministic"
+    assert UmiDiffusionPolicy(UmiDiffusionOptions(checkpoint=out)).augmentation == "deterministic"
+
+
+def test_end_to_end_training_records_no_image_transform_and_runs_umi_s(dataset, tmp_path):
+    path, _ = dataset
+    out = tmp_path / "end_to_end.ckpt"
+    train_policy(path, out, steps=2, batch_size=4, size="small", log=None)
+    cfg = read_checkpoint(out).cfg
+    assert "unet_image_transform" not in cfg["training"] and not cfg["training"]["freeze_encoder"]
+    assert UmiDiffusionPolicy(UmiDiffusionOptions(checkpoint=out)).augmentation == "umi"
 
 
 def test_the_encoder_only_mode_runs_from_the_command_line(dataset, tmp_path, capsys):
