@@ -9,10 +9,11 @@ Per physics tick (200 Hz):
    available ``policy_latency_s`` later (simulated inference time), is put into the task
    frame and merged into the :class:`~core.trajectory.TrajectoryBuffer`;
 3. when the controller is due (its ``rate_hz``), odometry is read, the buffer is sampled at the
-   controller's preview offsets (with ``tcp_response``, run through that response first,
-   :mod:`core.tcp_response`; a hold restarts it at the measured TCP), the
-   :class:`~core.runtime.safety.SafetyLayer` checks the inputs, and the command goes to the
-   embodiment's actuator (which applies its own delay); the embodiment is asked whether the robot has fallen (``fall_reason``);
+   controller's preview offsets, the :class:`~core.runtime.safety.SafetyLayer` checks the
+   inputs (on the plan itself: start gating, jumps and clipping see the targets as planned),
+   the targets it passes run through ``tcp_response`` when one is set (:mod:`core.tcp_response`;
+   a hold restarts it at the measured TCP), and the command goes to the embodiment's actuator
+   (which applies its own delay); the embodiment is asked whether the robot has fallen (``fall_reason``);
 4. the actuator writes ``data.ctrl`` and MuJoCo steps; the task's ``failure`` or a fall ends
    the episode early, with that reason as its termination; the time limit is the episode
    length after the policy's ``started_at`` (a robot's move to the ready pose is not counted;
@@ -237,8 +238,6 @@ class Episode:
                     state = state or self.actuator.read_state(t)
                     reading = p.odometry.read(t)
                     preview = self.buffer.preview(t, p.controller.preview_offsets)
-                    if self.response is not None:
-                        preview = self._respond(preview, state, reading)
                     decision = self.safety.check(state, reading, preview)
                     if decision.intervention:
                         self.record(t, "safety", decision.reason, log)
@@ -247,7 +246,8 @@ class Episode:
                             self.response.reset()
                         command = self.safety.hold_command(state)
                     else:
-                        command = self.safety.limit(p.controller.step(state, reading, decision.preview), state)
+                        targets = decision.preview if self.response is None else self._respond(decision.preview, state, reading)
+                        command = self.safety.limit(p.controller.step(state, reading, targets), state)
                     self.actuator.set_command(command)
                     fall = p.embodiment.fall_reason(self.actuator.T_world_base())
                     if reached is None:

@@ -69,6 +69,33 @@ def test_a_stiff_arm_given_the_hand_held_gripper_s_response_follows_the_gripper_
     assert responding < 0.6 * stiff
 
 
+def test_the_safety_layer_checks_the_plan_and_the_controller_gets_the_response():
+    """With ``tcp_response_of``, start gating, jump checks and clipping see the planned targets
+    (a far first target is still caught), and only what they pass is filtered."""
+    config = reach_config(log_mcap=False, tcp_response_of="umi_gripper", episode_length_s=2.0)
+    config = config.model_copy(update={"embodiment": config.embodiment.model_copy(update={"name": "ur5e"})})
+    resolved = resolve(config, default_registry())
+    episode = Episode(build_parts(resolved, 0), EpisodeSettings(episode_length_s=2.0, tcp_response=resolved.tcp_response))
+    checked, tracked = [], []
+    check, step = episode.safety.check, episode.parts.controller.step
+
+    def spy_check(state, reading, preview):
+        if preview is not None:
+            planned = episode.buffer.preview(preview.now, episode.parts.controller.preview_offsets)
+            checked.append(np.abs(preview.T_task_tcp - planned.T_task_tcp).max())
+        return check(state, reading, preview)
+
+    def spy_step(state, reading, preview):
+        planned = episode.buffer.preview(preview.now, episode.parts.controller.preview_offsets)
+        tracked.append(np.linalg.norm(preview.T_task_tcp[0][:3, 3] - planned.T_task_tcp[0][:3, 3]))
+        return step(state, reading, preview)
+
+    episode.safety.check, episode.parts.controller.step = spy_check, spy_step
+    episode.run()
+    assert checked and max(checked) == 0.0  # the safety layer saw the plan itself
+    assert tracked and max(tracked) > 0.001  # the controller got the response, trailing the plan
+
+
 def test_on_start_attaches_probes_to_each_episode_before_it_runs(resolved, tmp_path):
     seen, steps = [], []
 
