@@ -29,6 +29,7 @@ Relative paths in options are relative to the current directory.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,6 +42,8 @@ from core.runtime.safety import SafetyConfig
 from core.tcp_response import TcpResponse
 from core.toml_file import read_toml
 from core.trajectory import Interpolation
+
+logger = logging.getLogger(__name__)
 
 
 class PluginChoice(BaseModel):
@@ -213,4 +216,10 @@ def _tcp_response(config: RunConfig, embodiment: ResolvedPlugin, registry: Regis
             "targets stiffly, so there is nothing to reproduce); name a compliant body such as 'umi_gripper', or "
             "remove the option"
         )
+    own = embodiment.build(BuildContext()).tcp_response()
+    if own is not None:
+        logger.warning(
+            "%s: [run] tcp_response_of = %r on embodiment %r, which declares its own response (%s): the target runs "
+            "through both, so this body trails it twice", source, name, embodiment.entry.name, own,
+        )  # fmt: skip
     return response

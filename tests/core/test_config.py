@@ -136,6 +136,24 @@ def test_tcp_response_of_takes_the_named_body_s_response_for_the_other_bodies(tm
     assert resolve(load_config(write(tmp_path, GOOD)), default_registry()).tcp_response is None  # off by default
 
 
+def test_tcp_response_of_on_a_body_with_its_own_response_is_warned_about(tmp_path, caplog):
+    """A compliant body other than the named one would trail its target twice."""
+    import logging
+
+    from core.config import ResolvedPlugin, _tcp_response
+    from core.registry import PluginEntry
+    from embodiments.umi_gripper.config import UmiGripperOptions
+    from embodiments.umi_gripper.embodiment import UmiGripper
+
+    soft = PluginEntry(kind="embodiments", name="soft_hand", factory=lambda o, c: UmiGripper(o, c),
+                       options=UmiGripperOptions, origin="test", capabilities=UmiGripper.capabilities)  # fmt: skip
+    config = load_config(write(tmp_path, GOOD.replace("seed = 5", 'seed = 5\ntcp_response_of = "umi_gripper"')))
+    with caplog.at_level(logging.WARNING, logger="core.config"):
+        response = _tcp_response(config, ResolvedPlugin(soft, UmiGripperOptions()), default_registry(), "run.toml")
+    assert response == UmiGripper().tcp_response()
+    assert "'soft_hand', which declares its own response" in caplog.text and "trails it twice" in caplog.text
+
+
 def test_tcp_response_of_a_stiff_or_unknown_body_is_refused(tmp_path):
     text = GOOD.replace("seed = 5", 'seed = 5\ntcp_response_of = "ur5e"')
     with pytest.raises(ConfigError, match=r"(?s)tcp_response_of = 'ur5e'.*declares no TCP response.*umi_gripper"):
