@@ -83,8 +83,8 @@ class RunSection(BaseModel):
     )
     tcp_response_of: str | None = Field(
         None, description="an embodiment plugin (e.g. 'umi_gripper', the body the policy was trained on): every other "
-        "embodiment's tracked target first runs through that body's TCP response, so it follows the policy's "
-        "trajectories as that body would (core.tcp_response); no effect on that embodiment itself"
+        "embodiment's tracked target first runs through that body's TCP response (with its default options), so it "
+        "follows the policy's trajectories as that body would (core.tcp_response); no effect on that embodiment itself"
     )
 
 
