@@ -39,7 +39,9 @@ def test_options_are_validated(registry):
 
 def test_embodiment_contract(registry):
     outcomes = check_embodiment("ur5e", registry=registry)  # raises ContractFailure on a failed check
-    assert outcomes and set(outcomes.values()) == {"passed"}, outcomes
+    # every check passes but the one for floating bodies that declare a response (a fixed arm is stiff)
+    not_passed = {name: outcome for name, outcome in outcomes.items() if outcome != "passed"}
+    assert not_passed == {"check_declared_tcp_response_is_followed": "skipped: not applicable"}, outcomes
 
 
 def test_controller_contract(registry):

@@ -142,5 +142,7 @@ def test_registration_and_contract_suites(tmp_path: Path):
     registry = Registry(plugins_toml=toml, entry_points=False)
     entry = registry.get("controllers", "placo_wbc")
     assert entry.requires == frozenset({Capability.LEGGED})
-    assert set(check_embodiment("go2_arx5", registry=registry).values()) <= {"passed"}
+    outcomes = check_embodiment("go2_arx5", registry=registry)
+    not_passed = {name: outcome for name, outcome in outcomes.items() if outcome != "passed"}
+    assert not_passed == {"check_declared_tcp_response_is_followed": "skipped: not applicable"}, outcomes
     assert set(check_controller("placo_wbc", registry=registry).values()) <= {"passed"}
