@@ -81,7 +81,6 @@ class TcpResponseFilter:
         if not dt > 0:
             raise ValueError(f"the control period must be > 0 s, got {dt}")
         self.response = response
-        self.dt = float(dt)
         self._phi = _transition(response.frequency_hz, response.damping_ratio, dt)
         self._phi_r = _transition(response.rotation_frequency_hz, response.rotation_damping_ratio, dt)
         self.T: np.ndarray | None = None

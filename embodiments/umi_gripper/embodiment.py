@@ -38,6 +38,7 @@ class UmiGripper(Embodiment):
 
     def __init__(self, options: UmiGripperOptions | None = None, context: object = None) -> None:
         self.options = options or UmiGripperOptions()
+        self._response: TcpResponse | None = None
 
     def build_spec(self) -> mujoco.MjSpec:
         spec = mujoco.MjSpec()
@@ -58,7 +59,12 @@ class UmiGripper(Embodiment):
 
     def tcp_response(self) -> TcpResponse:
         """The hand's impedance on the gripper's mass and its inertia about the TCP (the free
-        body's origin; the mean of the three axes), from the compiled model."""
+        body's origin; the mean of the three axes), from the compiled model (once per instance)."""
+        if self._response is None:
+            self._response = self._impedance_response()
+        return self._response
+
+    def _impedance_response(self) -> TcpResponse:
         model = self.build_spec().compile()
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)
