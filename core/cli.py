@@ -113,7 +113,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     out = Path(args.output) if args.output else config.run.output_dir
     console.print(
         f"[bold]{args.config}[/bold]: task [cyan]{resolved.task.entry.name}[/cyan] on "
-        f"[cyan]{resolved.embodiment.entry.name}[/cyan] ({resolved.controller.entry.name}), policy "
+        f"[cyan]{resolved.embodiment.entry.name}[/cyan] ({resolved.controller.entry.name}"
+        f"{', the TCP response of ' + config.run.tcp_response_of if resolved.tcp_response is not None else ''}), policy "
         f"[cyan]{resolved.policy.entry.name}[/cyan], odometry [cyan]{resolved.odometry.entry.name}[/cyan], "
         f"{n} episode(s) -> {out}"
     )

@@ -56,7 +56,9 @@ def zero_shot(config_path: Path, embodiments: tuple[str, ...], episodes: int | N
             continue
         n = episodes or config.run.episodes
         out = (output or config.run.output_dir) / name
-        console.print(f"{name} ({resolved.controller.entry.name}): {n} episodes -> {out}")
+        response = resolved.config.run.tcp_response_of if resolved.tcp_response is not None else None
+        tracking = resolved.controller.entry.name + (f", the TCP response of {response}" if response else "")
+        console.print(f"{name} ({tracking}): {n} episodes -> {out}")
 
         def progress(k, result, name=name, n=n):
             console.print(episode_line(name, k, n, result))
@@ -64,7 +66,8 @@ def zero_shot(config_path: Path, embodiments: tuple[str, ...], episodes: int | N
         summary = run_episodes(resolved, n, progress, out)
         ci_low, ci_high = summary.success_interval
         rows.append({
-            "embodiment": name, "status": "ran", "controller": resolved.controller.entry.name, "episodes": n,
+            "embodiment": name, "status": "ran", "controller": resolved.controller.entry.name,
+            "tcp_response_of": response or "", "episodes": n,
             "success_rate": summary.success_rate, "survival_rate": summary.survival_rate,
             "success_ci_low": ci_low, "success_ci_high": ci_high, "reached_rate": summary.reached_rate,
             "position_error_cm": 100 * summary.position_error,

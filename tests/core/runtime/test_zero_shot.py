@@ -68,3 +68,19 @@ def test_zero_shot_prints_the_reasons_and_writes_them_to_the_csv(tmp_path, capsy
     assert row["policy_fault_episodes"] == "0" and row["policy_faults"] == ""
     assert "policy faults in" not in printed
     assert "cup not centred on the saucer: 1" in row["failure_reasons"]
+
+
+def test_the_bodies_that_run_through_a_tcp_response_say_so(tmp_path, capsys):
+    config = tmp_path / "cup_response.toml"
+    text = Path("configs/cup_umi_gripper.toml").read_text().replace(
+        "seed = 0", 'seed = 0\nepisode_length_s = 0.5\ntcp_response_of = "umi_gripper"')
+    config.write_text(text)
+    out_csv = tmp_path / "table.csv"
+    argv = ["zero-shot", str(config), "--embodiments", "umi_gripper,ur5e", "--episodes", "1", "--output",
+            str(tmp_path), "--csv", str(out_csv)]  # fmt: skip
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "umi_gripper (pose_servo): 1 episodes" in printed  # the named body itself runs unchanged
+    assert "ur5e (ik, the TCP response of umi_gripper): 1 episodes" in printed
+    rows = {row["embodiment"]: row for row in csv.DictReader(out_csv.open())}
+    assert rows["umi_gripper"]["tcp_response_of"] == "" and rows["ur5e"]["tcp_response_of"] == "umi_gripper"
