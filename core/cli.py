@@ -114,7 +114,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     console.print(
         f"[bold]{args.config}[/bold]: task [cyan]{resolved.task.entry.name}[/cyan] on "
         f"[cyan]{resolved.embodiment.entry.name}[/cyan] ({resolved.controller.entry.name}"
-        f"{', the TCP response of ' + config.run.tcp_response_of if resolved.tcp_response is not None else ''}), policy "
+        f"{', the TCP response of ' + resolved.tcp_response_of if resolved.tcp_response_of else ''}), policy "
         f"[cyan]{resolved.policy.entry.name}[/cyan], odometry [cyan]{resolved.odometry.entry.name}[/cyan], "
         f"{n} episode(s) -> {out}"
     )

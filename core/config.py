@@ -162,6 +162,11 @@ class ResolvedRun:
     #: the response the tracked target runs through (``[run] tcp_response_of``), None: none
     tcp_response: TcpResponse | None = None
 
+    @property
+    def tcp_response_of(self) -> str | None:
+        """The embodiment whose response this run's body tracks through, None when it does not."""
+        return self.config.run.tcp_response_of if self.tcp_response is not None else None
+
 
 def _lookup(registry: Registry, kind: str, choice: PluginChoice, source: str) -> ResolvedPlugin:
     try:

@@ -177,11 +177,14 @@ class Episode:
 
     def _respond(self, preview: PreviewTargets | None, state: RobotState,
                  reading: OdometryReading) -> PreviewTargets | None:  # fmt: skip
-        """The preview through the settings' TCP response, started at the measured TCP; no
-        preview or an invalid reading resets it (the controller then holds)."""
-        if preview is None or not reading.valid:
-            self.response.reset()
+        """The preview the safety layer passed, through the settings' TCP response when one is
+        set (started at the measured TCP); no preview resets it (the controller then holds).
+        Invalid odometry never gets here: the safety layer holds on it."""
+        if self.response is None:
             return preview
+        if preview is None:
+            self.response.reset()
+            return None
         if self.response.T is None:
             self.response.start(reading.T_task_base @ state.T_base_tcp)
         return self.response.step(preview)
@@ -246,7 +249,7 @@ class Episode:
                             self.response.reset()
                         command = self.safety.hold_command(state)
                     else:
-                        targets = decision.preview if self.response is None else self._respond(decision.preview, state, reading)
+                        targets = self._respond(decision.preview, state, reading)
                         command = self.safety.limit(p.controller.step(state, reading, targets), state)
                     self.actuator.set_command(command)
                     fall = p.embodiment.fall_reason(self.actuator.T_world_base())

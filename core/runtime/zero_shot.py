@@ -56,7 +56,7 @@ def zero_shot(config_path: Path, embodiments: tuple[str, ...], episodes: int | N
             continue
         n = episodes or config.run.episodes
         out = (output or config.run.output_dir) / name
-        response = resolved.config.run.tcp_response_of if resolved.tcp_response is not None else None
+        response = resolved.tcp_response_of
         tracking = resolved.controller.entry.name + (f", the TCP response of {response}" if response else "")
         console.print(f"{name} ({tracking}): {n} episodes -> {out}")
 
