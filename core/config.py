@@ -21,7 +21,11 @@ Example (``configs/reach_umi_gripper.toml``)::
     name = "reach"
     options = { targets = "tasks/reach/assets/reach_square.npz" }
 
-``[controller]`` may be left out: the embodiment's default controller is used. Validation
+``[controller]`` may be left out: the embodiment's default controller is used. A
+``[controller_options.NAME]`` table gives controller ``NAME``'s options whenever the run's body
+runs it, its default or named: a config run zero-shot on several bodies (which replaces only the
+embodiment line) so carries each body's controller settings, e.g. ``[controller_options.ik]
+max_tcp_error_m = 0.006`` for a fixed arm and none for the legged robot's. Validation
 happens in two stages, both before anything runs: the file's structure (:func:`load_config`),
 then the plugin names, their options and the pairing of capabilities (:func:`resolve`).
 Relative paths in options are relative to the current directory.
@@ -95,6 +99,9 @@ class RunConfig(BaseModel):
     run: RunSection = Field(default_factory=RunSection)
     embodiment: PluginChoice
     controller: PluginChoice | None = None
+    #: options by controller plugin name, used whenever the run's body runs that controller (its
+    #: default or the one ``[controller]`` names); every name must be a registered controller
+    controller_options: dict[str, dict[str, Any]] = Field(default_factory=dict)
     odometry: PluginChoice = Field(default_factory=lambda: PluginChoice(name="sim"))
     policy: PluginChoice
     task: PluginChoice
@@ -118,7 +125,7 @@ def _format_validation(exc: ValidationError, source: str) -> str:
         if err["type"] == "extra_forbidden":
             hint = (
                 " (unknown field: check its spelling; valid sections are run, embodiment, controller, "
-                "odometry, policy, task, safety)"
+                "controller_options, odometry, policy, task, safety)"
             )
         elif err["type"] == "missing":
             hint = " (required: add it to the file)"
@@ -179,12 +186,9 @@ def _lookup(registry: Registry, kind: str, choice: PluginChoice, source: str) ->
 def resolve(config: RunConfig, registry: Registry, source: str = "<config>") -> ResolvedRun:
     """Find every plugin, validate options, check capabilities. Nothing is simulated yet."""
     embodiment = _lookup(registry, "embodiments", config.embodiment, source)
-    if config.controller is None:
-        instance = embodiment.build(BuildContext())
-        controller_choice = PluginChoice(name=instance.default_controller)
-    else:
-        controller_choice = config.controller
-    controller = _lookup(registry, "controllers", controller_choice, source)
+    for name, options in config.controller_options.items():  # every table checked, not only the one used
+        _lookup(registry, "controllers", PluginChoice(name=name, options=options), f"{source} [controller_options.{name}]")
+    controller = _lookup(registry, "controllers", _controller_choice(config, embodiment, source), source)
     odometry = _lookup(registry, "odometry", config.odometry, source)
     policy = _lookup(registry, "policies", config.policy, source)
     task = _lookup(registry, "tasks", config.task, source)
@@ -206,6 +210,24 @@ def resolve(config: RunConfig, registry: Registry, source: str = "<config>") -> 
             )
     response = _tcp_response(config, embodiment, registry, source)
     return ResolvedRun(config, embodiment, controller, odometry, policy, task, response)
+
+
+def _controller_choice(config: RunConfig, embodiment: ResolvedPlugin, source: str) -> PluginChoice:
+    """The controller the run's body runs: ``[controller]`` or the embodiment's default, with its
+    ``[controller_options.NAME]`` table when there is one."""
+    if config.controller is None:
+        name = embodiment.build(BuildContext()).default_controller
+        return PluginChoice(name=name, options=config.controller_options.get(name, {}))
+    choice = config.controller
+    table = config.controller_options.get(choice.name)
+    if table is None:
+        return choice
+    if choice.options:
+        raise ConfigError(
+            f"{source}: the options of controller {choice.name!r} are given twice, in [controller] options and in "
+            f"[controller_options.{choice.name}]; keep one of them"
+        )
+    return PluginChoice(name=choice.name, options=table)
 
 
 def _tcp_response(config: RunConfig, embodiment: ResolvedPlugin, registry: Registry, source: str) -> TcpResponse | None:

@@ -163,6 +163,45 @@ def test_tcp_response_of_a_stiff_or_unknown_body_is_refused(tmp_path):
         resolve(load_config(write(tmp_path, text)), default_registry(), source="run.toml")
 
 
+IK_TABLE = "\n[controller_options.ik]\nmax_tcp_error_m = 0.006\n"
+
+
+def test_controller_options_go_to_the_controller_each_body_runs(tmp_path):
+    """A zero-shot run replaces only the embodiment line: the UR5e's default ``ik`` then gets
+    its table, the gripper's ``pose_servo`` (no table) its defaults."""
+    from core.runtime.zero_shot import on_embodiment
+
+    config = load_config(write(tmp_path, GOOD + IK_TABLE))
+    gripper = resolve(config, default_registry())
+    assert gripper.controller.entry.name == "pose_servo" and gripper.controller.options.lead_s == 0.0
+    ur5e = resolve(on_embodiment(config, "ur5e"), default_registry())
+    assert ur5e.controller.entry.name == "ik" and ur5e.controller.options.max_tcp_error_m == 0.006
+    plain = resolve(on_embodiment(load_config(write(tmp_path, GOOD)), "ur5e"), default_registry())
+    assert plain.controller.options.max_tcp_error_m is None
+
+
+def test_controller_options_go_to_a_named_controller_and_may_not_be_given_twice(tmp_path):
+    ur5e = GOOD.replace('name = "umi_gripper"', 'name = "ur5e"')
+    named = ur5e + '\n[controller]\nname = "ik"\n' + IK_TABLE
+    assert resolve(load_config(write(tmp_path, named)), default_registry()).controller.options.max_tcp_error_m == 0.006
+    twice = ur5e + '\n[controller]\nname = "ik"\noptions = { rate_hz = 125.0 }\n' + IK_TABLE
+    with pytest.raises(ConfigError, match=r"(?s)run.toml.*controller 'ik'.*given twice.*\[controller_options.ik\].*keep one"):
+        resolve(load_config(write(tmp_path, twice)), default_registry(), source="run.toml")
+
+
+def test_every_controller_options_table_is_checked_even_when_unused(tmp_path):
+    """A typo in a table the gripper does not use is still an error, naming the table."""
+    unknown = GOOD + "\n[controller_options.ikk]\nmax_tcp_error_m = 0.006\n"
+    with pytest.raises(ConfigError, match=r"(?s)run.toml \[controller_options.ikk\].*ikk.*\bik\b"):
+        resolve(load_config(write(tmp_path, unknown)), default_registry(), source="run.toml")
+    bad = GOOD + "\n[controller_options.ik]\nmax_tcp_error_m = -1.0\n"
+    with pytest.raises(ConfigError, match=r"(?s)\[controller_options.ik\].*max_tcp_error_m"):
+        resolve(load_config(write(tmp_path, bad)), default_registry(), source="run.toml")
+    misspelt = GOOD + "\n[controller_options.ik]\nmax_tcp_eror_m = 0.006\n"
+    with pytest.raises(ConfigError, match="max_tcp_eror_m"):
+        resolve(load_config(write(tmp_path, misspelt)), default_registry(), source="run.toml")
+
+
 def test_unknown_plugin_lists_valid_names(tmp_path):
     cfg = load_config(write(tmp_path, GOOD.replace('name = "umi_gripper"', 'name = "umi_grippr"')))
     with pytest.raises(ConfigError) as err:
