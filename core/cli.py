@@ -22,6 +22,7 @@ from rich.table import Table
 
 from core.console import make_console
 from core.errors import MobilizeError
+from core.runtime.jobs import add_jobs_argument
 
 console = make_console()
 
@@ -127,7 +128,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             if not console.is_terminal:  # the bar draws only on a terminal: a line per episode in a log
                 console.print(episode_line(resolved.embodiment.entry.name, k, n, result))
 
-        summary = run_episodes(resolved, n, on_episode, out, Path(args.video) if args.video else None)
+        summary = run_episodes(resolved, n, on_episode, out, Path(args.video) if args.video else None, jobs=args.jobs)
     console.print(summary_table(summary, resolved.embodiment.entry.name, resolved.task.entry.name))
     if args.video:
         console.print(f"video of episode 0: {args.video}")
@@ -177,7 +178,8 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     run.add_argument("--episodes", type=int, help="override the number of episodes")
     run.add_argument("--seed", type=int, help="seed of the first episode (default: the config's [run] seed)")
     run.add_argument("--output", help="override the output folder")
-    run.add_argument("--video", help="also record episode 0 to this MP4 file")
+    run.add_argument("--video", help="also record episode 0 to this MP4 file (with --jobs 1)")
+    add_jobs_argument(run)
     run.set_defaults(func=cmd_run)
 
     # plugin-provided command groups: their modules are imported only when the group is used

@@ -1,11 +1,15 @@
 """Run a resolved config: build fresh plugins per episode, run them, summarise.
 
-Episode ``k`` uses seed ``run.seed + k`` and writes ``<output_dir>/episode_<k>.mcap``.
+Episode ``k`` uses seed ``run.seed + k`` and writes ``<output_dir>/episode_<k>.mcap``; episodes
+may run side by side in worker processes (``jobs``).
 """
 
 from __future__ import annotations
 
+import multiprocessing
+import pickle
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from core.config import ResolvedRun
@@ -44,53 +48,94 @@ def run_episodes(
     output_dir: Path | None = None,
     video: Path | None = None,
     on_start: Callable[[int, Episode], None] | None = None,
+    jobs: int = 1,
 ) -> RunSummary:
     """Run the config's episodes (or ``episodes``) and return the summary.
 
     With ``video``, episode 0 is also recorded to that MP4 file from the scene camera.
     ``on_start(k, episode)`` is called with each episode before it runs (to attach probes to
     ``episode.step_hooks``).
+
+    ``jobs > 1`` runs the episodes in that many worker processes (started fresh, not forked,
+    so no thread pool or GL context is shared). Each episode is a function of its seed alone, so
+    the results are those of ``jobs = 1``, episode for episode; ``on_episode`` is called here as
+    each one ends (not in seed order) and the summary keeps the seed order. ``video`` and
+    ``on_start`` need the episode in this process: with them ``jobs`` must be 1.
     """
     cfg = resolved.config.run
     out = Path(output_dir or cfg.output_dir)
     n = episodes or cfg.episodes
-    results = []
-    for k in range(n):
-        seed = cfg.seed + k
-        parts = build_parts(resolved, seed, out)
-        safety = SafetyConfig.model_validate({**parts.embodiment.safety_overrides(), **resolved.config.safety})
-        settings = EpisodeSettings(
-            seed=seed,
-            episode_length_s=cfg.episode_length_s,
-            smoothing_window_s=cfg.smoothing_window_s,
-            trajectory_interpolation=cfg.trajectory_interpolation,
-            policy_latency_s=cfg.policy_latency_s,
-            success_hold_s=cfg.success_hold_s,
-            end_on_success=cfg.end_on_success,
-            safety=safety,
-            log_path=out / f"episode_{k:03d}.mcap" if cfg.log_mcap else None,
-            log_images=cfg.log_images,
-            tcp_response=resolved.tcp_response,
-        )
-        episode = Episode(parts, settings)
-        recorder = None
-        if video is not None and k == 0:
-            from core.runtime.video import VideoRecorder
-
-            recorder = VideoRecorder(video, episode.model)
-            episode.step_hooks.append(recorder)
-        if on_start is not None:
-            on_start(k, episode)
+    if jobs < 1:
+        raise ValueError(f"jobs must be at least 1, got {jobs}")
+    if jobs > 1 and (video is not None or on_start is not None):
+        raise ValueError("a video or an on_start hook needs the episodes in this process: run them with jobs = 1")
+    if jobs == 1 or n == 1:
+        results = []
+        for k in range(n):
+            results.append(run_episode(resolved, k, out, video if k == 0 else None, on_start))
+            if on_episode is not None:
+                on_episode(k, results[-1])
+        return RunSummary(results)
+    try:
+        pickle.dumps(resolved)
+    except (pickle.PicklingError, TypeError, AttributeError) as exc:
+        raise ValueError(
+            f"jobs = {jobs} sends the resolved run to worker processes, but it cannot be pickled ({exc}): register "
+            "plugin factories as 'module:attr' names or module-level functions, or run with jobs = 1"
+        ) from None
+    by_k: dict[int, EpisodeResult] = {}
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=min(jobs, n), mp_context=context) as pool:
+        futures = {pool.submit(run_episode, resolved, k, out): k for k in range(n)}
         try:
-            result = episode.run()
-        finally:
-            parts.odometry.close()
-            if recorder is not None:
-                recorder.close()
-        results.append(result)
-        if on_episode is not None:
-            on_episode(k, result)
-    return RunSummary(results)
+            for future in as_completed(futures):
+                k = futures[future]
+                by_k[k] = future.result()
+                if on_episode is not None:
+                    on_episode(k, by_k[k])
+        except BaseException:
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
+    return RunSummary([by_k[k] for k in range(n)])
+
+
+def run_episode(
+    resolved: ResolvedRun, k: int, out: Path, video: Path | None = None,
+    on_start: Callable[[int, Episode], None] | None = None,
+) -> EpisodeResult:
+    """Episode ``k`` of the run (seed ``run.seed + k``, log ``out/episode_<k>.mcap``), from fresh plugins."""
+    cfg = resolved.config.run
+    seed = cfg.seed + k
+    parts = build_parts(resolved, seed, out)
+    safety = SafetyConfig.model_validate({**parts.embodiment.safety_overrides(), **resolved.config.safety})
+    settings = EpisodeSettings(
+        seed=seed,
+        episode_length_s=cfg.episode_length_s,
+        smoothing_window_s=cfg.smoothing_window_s,
+        trajectory_interpolation=cfg.trajectory_interpolation,
+        policy_latency_s=cfg.policy_latency_s,
+        success_hold_s=cfg.success_hold_s,
+        end_on_success=cfg.end_on_success,
+        safety=safety,
+        log_path=out / f"episode_{k:03d}.mcap" if cfg.log_mcap else None,
+        log_images=cfg.log_images,
+        tcp_response=resolved.tcp_response,
+    )
+    episode = Episode(parts, settings)
+    recorder = None
+    if video is not None:
+        from core.runtime.video import VideoRecorder
+
+        recorder = VideoRecorder(video, episode.model)
+        episode.step_hooks.append(recorder)
+    if on_start is not None:
+        on_start(k, episode)
+    try:
+        return episode.run()
+    finally:
+        parts.odometry.close()
+        if recorder is not None:
+            recorder.close()
 
 
 def outcome(result: EpisodeResult) -> str:

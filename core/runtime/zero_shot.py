@@ -25,6 +25,7 @@ from core.config import PluginChoice, RunConfig, load_config, resolve
 from core.console import make_console
 from core.errors import CompatibilityError
 from core.registry import default_registry
+from core.runtime.jobs import add_jobs_argument
 from core.runtime.run import episode_line, run_episodes
 
 DEFAULT_EMBODIMENTS = ("umi_gripper", "ur5e", "go2_arx5")
@@ -37,9 +38,9 @@ def on_embodiment(config: RunConfig, name: str) -> RunConfig:
 
 
 def zero_shot(config_path: Path, embodiments: tuple[str, ...], episodes: int | None, output: Path | None,
-              console: Console | None = None, seed: int | None = None) -> list[dict[str, object]]:
+              console: Console | None = None, seed: int | None = None, jobs: int = 1) -> list[dict[str, object]]:
     """One table row per embodiment (see the module docstring); ``seed``: the first episode's
-    seed instead of the config's."""
+    seed instead of the config's; ``jobs``: worker processes per embodiment (:func:`run_episodes`)."""
     console = console or make_console()
     registry = default_registry()
     base = load_config(config_path)
@@ -63,7 +64,7 @@ def zero_shot(config_path: Path, embodiments: tuple[str, ...], episodes: int | N
         def progress(k, result, name=name, n=n):
             console.print(episode_line(name, k, n, result))
 
-        summary = run_episodes(resolved, n, progress, out)
+        summary = run_episodes(resolved, n, progress, out, jobs=jobs)
         ci_low, ci_high = summary.success_interval
         rows.append({
             "embodiment": name, "status": "ran", "controller": resolved.controller.entry.name,
@@ -124,12 +125,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, help="seed of the first episode (default: the config's [run] seed)")
     parser.add_argument("--output", type=Path, help="output folder (default: the config's)")
     parser.add_argument("--csv", type=Path, help="also write the table as CSV")
+    add_jobs_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     console = make_console()
     names = tuple(n.strip() for n in args.embodiments.split(",") if n.strip())
-    rows = zero_shot(args.config, names, args.episodes, args.output, console, seed=args.seed)
+    rows = zero_shot(args.config, names, args.episodes, args.output, console, seed=args.seed, jobs=args.jobs)
     console.print(table(rows, f"zero-shot: {args.config}"))
     for line in failure_lines(rows):
         console.print(line)
