@@ -21,7 +21,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from core.console import make_console
-from core.errors import MobilizeError
+from core.errors import ConfigError, MobilizeError
 from core.runtime.jobs import add_jobs_argument
 
 console = make_console()
@@ -106,6 +106,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     from core.config import load_config, resolve
     from core.runtime.run import episode_line, outcome, run_episodes
 
+    if args.video and args.jobs > 1:
+        raise ConfigError("--video records episode 0 in this process: leave out --jobs (or give --jobs 1)")
     config = load_config(args.config)
     if args.seed is not None:
         config = config.with_run(seed=args.seed)

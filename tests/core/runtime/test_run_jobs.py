@@ -56,10 +56,13 @@ def test_jobs_refuse_what_needs_the_episode_here_or_cannot_be_sent(cup_short, tm
         run_episodes(local, 2, output_dir=tmp_path, jobs=2)
 
 
-def test_the_jobs_option_takes_a_positive_count(capsys):
+def test_the_jobs_option_takes_a_positive_count_and_no_video(capsys, tmp_path):
     with pytest.raises(SystemExit):
         main(["run", "configs/reach_umi_gripper.toml", "--jobs", "0"])
     assert "--jobs takes a whole number of processes, 1 or more; got '0'" in capsys.readouterr().err
+    assert main(["run", "configs/reach_umi_gripper.toml", "--jobs", "2", "--video", str(tmp_path / "v.mp4")]) == 2
+    assert "error: --video records episode 0 in this process" in capsys.readouterr().err
+    assert not (tmp_path / "v.mp4").exists()
 
 
 def test_zero_shot_with_jobs_prints_every_episode(tmp_path, capsys):
