@@ -20,17 +20,21 @@ learner's failures are the states it needs the expert's commands at.
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import sys
 import time
-from dataclasses import replace
+from collections.abc import Iterator
+from concurrent.futures import Future, ProcessPoolExecutor
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from core.config import load_config, resolve
+from core.config import ResolvedRun, load_config, resolve
 from core.registry import BuildContext, default_registry
 from core.runtime.episode import Episode, EpisodeSettings
+from core.runtime.jobs import add_jobs_argument
 from core.runtime.run import build_parts
 from core.runtime.safety import SafetyConfig
 from policies.umi_diffusion.dataset import DatasetWriter
@@ -93,16 +97,108 @@ class DemoRecorder:
         self.renderer.close()
 
 
+@dataclass(frozen=True)
+class EpisodeRecipe:
+    """How each episode of a collection is driven and recorded (everything but its seed): the
+    demonstrator's run, the DAgger learner's (or None), the recorder's settings and the noise
+    injection. Sent whole to worker processes."""
+
+    resolved: ResolvedRun
+    learner_run: ResolvedRun | None
+    image_size: int
+    fps: float
+    commands: bool
+    perturb_m: float
+    perturb_rad: float
+    perturb_time_constant_s: float
+    takeover_m: float
+    takeover_rad: float
+
+
+@dataclass
+class RecordedEpisode:
+    """One collected episode: whether it succeeded, its arrays (:meth:`DemoRecorder.episode`) and,
+    in a DAgger round, how many of the learner's predictions there were and how many the expert drove."""
+
+    seed: int
+    success: bool
+    data: dict
+    frames: int
+    predictions: int | None = None
+    expert_predictions: int | None = None
+
+
+def record_episode(recipe: EpisodeRecipe, seed: int) -> RecordedEpisode:
+    """Run one episode of ``recipe`` with ``seed`` and record it (in this process or a worker)."""
+    resolved, cfg = recipe.resolved, recipe.resolved.config.run
+    parts = build_parts(resolved, seed)
+    recorder_of_commands = CommandRecorder(parts.policy) if recipe.commands else None
+    driver = recorder_of_commands or parts.policy  # the expert's own, unperturbed commands
+    if recipe.perturb_m > 0 or recipe.perturb_rad > 0:
+        driver = PerturbedPolicy(driver, recipe.perturb_m, recipe.perturb_rad, recipe.perturb_time_constant_s)
+    if recipe.learner_run is not None:
+        context = BuildContext(embodiment=parts.embodiment, task_name=resolved.task.entry.name, seed=seed)
+        driver = ShadowedPolicy(recipe.learner_run.policy.build(context), recorder_of_commands, recipe.takeover_m,
+                                recipe.takeover_rad)  # fmt: skip
+    parts = replace(parts, policy=driver)
+    safety = SafetyConfig.model_validate({**parts.embodiment.safety_overrides(), **resolved.config.safety})
+    episode = Episode(parts, EpisodeSettings(seed=seed, episode_length_s=cfg.episode_length_s,
+                                             smoothing_window_s=cfg.smoothing_window_s,
+                                             trajectory_interpolation=cfg.trajectory_interpolation,
+                                             safety=safety))  # fmt: skip
+    recorder = DemoRecorder(episode, recipe.image_size, recipe.fps, commands=recorder_of_commands)
+    episode.step_hooks.append(recorder)
+    try:
+        result = episode.run()
+    finally:
+        recorder.close()
+        parts.odometry.close()
+    shadowed = isinstance(driver, ShadowedPolicy)
+    return RecordedEpisode(
+        seed=seed, success=result.success, data=recorder.episode(), frames=len(recorder.images),
+        predictions=driver.predictions if shadowed else None,
+        expert_predictions=driver.expert_predictions if shadowed else None,
+    )
+
+
+def recorded_in_order(recipe: EpisodeRecipe, seeds: list[int], jobs: int) -> Iterator[RecordedEpisode]:
+    """The episodes of ``seeds`` in that order, recorded one by one or by ``jobs`` worker processes
+    (started fresh; each episode is a function of its seed, so the data are the same)."""
+    if jobs < 1:
+        raise ValueError(f"jobs must be at least 1, got {jobs}")
+    if jobs == 1 or len(seeds) == 1:
+        for seed in seeds:
+            yield record_episode(recipe, seed)
+        return
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=min(jobs, len(seeds)), mp_context=context) as pool:
+        # at most 2 jobs episodes from the one written next on: the workers stay busy while a
+        # long episode is awaited, and finished ones wait in memory (an episode's frames, tens of MB)
+        pending: dict[int, Future] = {}
+        next_to_submit = 0
+        try:
+            for k in range(len(seeds)):
+                while next_to_submit < len(seeds) and next_to_submit < k + 2 * jobs:
+                    pending[next_to_submit] = pool.submit(record_episode, recipe, seeds[next_to_submit])
+                    next_to_submit += 1
+                yield pending.pop(k).result()
+        except BaseException:
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
+
+
 def collect(config: Path, out: Path, episodes: int, image_size: int = 96, fps: float = UMI_CAMERA_FPS,
             keep_failures: bool = False, seed: int | None = None, log=print, perturb_m: float = 0.0,
             perturb_rad: float = 0.0, perturb_time_constant_s: float = 0.5, commands: bool = True,
-            learner: Path | None = None, takeover_m: float = 0.03, takeover_rad: float = 0.3) -> dict[str, float]:  # fmt: skip
+            learner: Path | None = None, takeover_m: float = 0.03, takeover_rad: float = 0.3,
+            jobs: int = 1) -> dict[str, float]:  # fmt: skip
     """Run ``episodes`` episodes of ``config`` and write the kept ones to ``out`` (zarr). With
     ``perturb_m`` / ``perturb_rad`` the expert's commands get smooth random offsets
     (:mod:`.perturb`); with ``commands`` the expert's (unperturbed) commands are recorded; with
     ``learner`` (a run config) its policy drives and the expert commands in the background,
     taking over beyond ``takeover_m`` / ``takeover_rad`` (DAgger, :mod:`.expert_commands`;
-    needs ``commands``, keeps every episode)."""
+    needs ``commands``, keeps every episode). ``jobs``: worker processes recording episodes side
+    by side; they are written in seed order, so the dataset is the one ``jobs = 1`` writes."""
     resolved = resolve(load_config(config), default_registry(), source=str(config))
     learner_run = None if learner is None else resolve(load_config(learner), default_registry(), source=str(learner))
     if learner_run is not None and not commands:
@@ -110,47 +206,26 @@ def collect(config: Path, out: Path, episodes: int, image_size: int = 96, fps: f
     if learner_run is not None and (perturb_m > 0 or perturb_rad > 0):
         raise SystemExit("--learner and --perturb-m/--perturb-rad are two ways to collect off-path states; use one")
     keep_failures = keep_failures or learner_run is not None
-    cfg = resolved.config.run
-    first_seed = cfg.seed if seed is None else seed
+    first_seed = resolved.config.run.seed if seed is None else seed
+    recipe = EpisodeRecipe(resolved, learner_run, image_size, fps, commands, perturb_m, perturb_rad,
+                           perturb_time_constant_s, takeover_m, takeover_rad)  # fmt: skip
     writer: DatasetWriter | None = None  # opened at the first kept episode: never an empty dataset
     successes, start = 0, time.perf_counter()
     predictions = expert_predictions = 0  # DAgger: over the whole round
+    seeds = [first_seed + k for k in range(episodes)]
     try:
-        for k in range(episodes):
-            parts = build_parts(resolved, first_seed + k)
-            recorder_of_commands = CommandRecorder(parts.policy) if commands else None
-            driver = recorder_of_commands or parts.policy  # the expert's own, unperturbed commands
-            if perturb_m > 0 or perturb_rad > 0:
-                driver = PerturbedPolicy(driver, perturb_m, perturb_rad, perturb_time_constant_s)
-            if learner_run is not None:
-                context = BuildContext(embodiment=parts.embodiment, task_name=resolved.task.entry.name,
-                                       seed=first_seed + k)  # fmt: skip
-                driver = ShadowedPolicy(learner_run.policy.build(context), recorder_of_commands, takeover_m,
-                                        takeover_rad)  # fmt: skip
-            parts = replace(parts, policy=driver)
-            safety = SafetyConfig.model_validate({**parts.embodiment.safety_overrides(), **resolved.config.safety})
-            episode = Episode(parts, EpisodeSettings(seed=first_seed + k, episode_length_s=cfg.episode_length_s,
-                                                     smoothing_window_s=cfg.smoothing_window_s,
-                                                     trajectory_interpolation=cfg.trajectory_interpolation,
-                                                     safety=safety))
-            recorder = DemoRecorder(episode, image_size, fps, commands=recorder_of_commands)
-            episode.step_hooks.append(recorder)
-            try:
-                result = episode.run()
-            finally:
-                recorder.close()
-                parts.odometry.close()
-            successes += result.success
-            if result.success or keep_failures:
+        for k, recorded in enumerate(recorded_in_order(recipe, seeds, jobs)):
+            successes += recorded.success
+            if recorded.success or keep_failures:
                 writer = writer or DatasetWriter(out)
-                writer.append(recorder.episode())  # on disk now: an interruption keeps it
+                writer.append(recorded.data)  # on disk now: an interruption keeps it
             share = ""
-            if isinstance(driver, ShadowedPolicy):
-                predictions += driver.predictions
-                expert_predictions += driver.expert_predictions
-                share = f", expert drove {driver.expert_share:.0%}"
-            log(f"episode {k + 1}/{episodes} seed {first_seed + k}: {'success' if result.success else 'failure'}"
-                f"{share}, {len(recorder.images)} frames, kept {len(writer) if writer else 0}, "
+            if recorded.predictions is not None:
+                predictions += recorded.predictions
+                expert_predictions += recorded.expert_predictions
+                share = f", expert drove {recorded.expert_predictions / max(recorded.predictions, 1):.0%}"
+            log(f"episode {k + 1}/{episodes} seed {recorded.seed}: {'success' if recorded.success else 'failure'}"
+                f"{share}, {recorded.frames} frames, kept {len(writer) if writer else 0}, "
                 f"{time.perf_counter() - start:.0f} s")  # fmt: skip
     finally:
         if writer is not None:
@@ -190,13 +265,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="DAgger: the expert drives while the learner is farther than this from its command [m]")
     parser.add_argument("--takeover-rad", type=float, default=0.3,
                         help="DAgger: ... or turned farther than this [rad]")
+    add_jobs_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     collect(args.config, args.out, args.episodes, args.image_size, args.fps, args.keep_failures, args.seed,
             perturb_m=args.perturb_m, perturb_rad=args.perturb_rad,
             perturb_time_constant_s=args.perturb_time_constant_s, commands=args.commands, learner=args.learner,
-            takeover_m=args.takeover_m, takeover_rad=args.takeover_rad)  # fmt: skip
+            takeover_m=args.takeover_m, takeover_rad=args.takeover_rad, jobs=args.jobs)  # fmt: skip
     return 0
 
 

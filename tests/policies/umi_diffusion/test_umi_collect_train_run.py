@@ -77,3 +77,24 @@ def test_collect_records_the_tasks_object_poses(tmp_path):
     np.testing.assert_allclose(cup[:, 2, 2], 1.0, atol=1e-3)
     assert np.all(np.linalg.norm(cup[:, :2, 3], axis=-1) <= 0.2 + 1e-6)
     np.testing.assert_allclose(cup[-1], cup[0], atol=1e-3)
+
+
+def test_collect_with_jobs_writes_the_dataset_of_one_process(tmp_path, capsys):
+    """Workers record the episodes side by side; they are written in seed order, array for array
+    the same as one by one (renders, poses, the expert's commands, object poses)."""
+    config = tmp_path / "cup.toml"
+    config.write_text(open("configs/cup_umi_gripper.toml").read().replace("[run]", "[run]\nepisode_length_s = 1.0"))
+    datasets = {}
+    for jobs in ("1", "2"):
+        datasets[jobs] = tmp_path / f"jobs{jobs}.zarr"
+        assert main(["collect", str(config), str(datasets[jobs]), "--episodes", "3", "--fps", "10", "--image-size", "24",
+                     "--keep-failures", "--seed", "11", "--jobs", jobs]) == 0  # fmt: skip
+    lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("episode ")]
+    assert [line.split(":")[0] for line in lines[3:]] == [f"episode {k}/3 seed {10 + k}" for k in (1, 2, 3)]
+    one, two = (zarr.open(str(datasets[j]), mode="r") for j in ("1", "2"))
+    assert list(one["meta/episode_ends"][:]) == list(two["meta/episode_ends"][:]) == [11, 22, 33]
+    names = sorted(one["data"].keys())
+    assert names == sorted(two["data"].keys()) and "commanded_eef_pos" in names
+    for name in names:
+        np.testing.assert_array_equal(one["data"][name][:], two["data"][name][:], err_msg=name)
+    assert one["data/camera0_rgb"][:].std() > 1.0  # real renders, so the comparison means something
