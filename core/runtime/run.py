@@ -6,16 +6,14 @@ may run side by side in worker processes (``jobs``).
 
 from __future__ import annotations
 
-import multiprocessing
-import pickle
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from core.config import ResolvedRun
 from core.errors import ConfigError
 from core.registry import BuildContext
 from core.runtime.episode import Episode, EpisodeParts, EpisodeSettings
+from core.runtime.jobs import ordered_in_workers
 from core.runtime.metrics import EpisodeResult, RunSummary
 from core.runtime.ready_pose import ReadyPoseFirst
 from core.runtime.safety import SafetyConfig
@@ -56,47 +54,24 @@ def run_episodes(
     ``on_start(k, episode)`` is called with each episode before it runs (to attach probes to
     ``episode.step_hooks``).
 
-    ``jobs > 1`` runs the episodes in that many worker processes (started fresh, not forked,
-    so no thread pool or GL context is shared). Each episode is a function of its seed alone, so
-    the results are those of ``jobs = 1``, episode for episode; ``on_episode`` is called here as
-    each one ends (not in seed order) and the summary keeps the seed order. ``video`` and
-    ``on_start`` need the episode in this process: with them ``jobs`` must be 1.
+    ``jobs > 1`` runs the episodes in that many worker processes
+    (:func:`~core.runtime.jobs.ordered_in_workers`). Each episode is a function of its seed
+    alone, so the results are those of ``jobs = 1``, episode for episode, and ``on_episode`` is
+    called here in seed order. ``video`` and ``on_start`` need the episode in this process: with
+    them ``jobs`` must be 1.
     """
     cfg = resolved.config.run
     out = Path(output_dir or cfg.output_dir)
     n = episodes or cfg.episodes
-    if jobs < 1:
-        raise ValueError(f"jobs must be at least 1, got {jobs}")
     if jobs > 1 and (video is not None or on_start is not None):
         raise ValueError("a video or an on_start hook needs the episodes in this process: run them with jobs = 1")
-    if jobs == 1 or n == 1:
-        results = []
-        for k in range(n):
-            results.append(run_episode(resolved, k, out, video if k == 0 else None, on_start))
-            if on_episode is not None:
-                on_episode(k, results[-1])
-        return RunSummary(results)
-    try:
-        pickle.dumps(resolved)
-    except (pickle.PicklingError, TypeError, AttributeError) as exc:
-        raise ValueError(
-            f"jobs = {jobs} sends the resolved run to worker processes, but it cannot be pickled ({exc}): register "
-            "plugin factories as 'module:attr' names or module-level functions, or run with jobs = 1"
-        ) from None
-    by_k: dict[int, EpisodeResult] = {}
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=min(jobs, n), mp_context=context) as pool:
-        futures = {pool.submit(run_episode, resolved, k, out): k for k in range(n)}
-        try:
-            for future in as_completed(futures):
-                k = futures[future]
-                by_k[k] = future.result()
-                if on_episode is not None:
-                    on_episode(k, by_k[k])
-        except BaseException:
-            pool.shutdown(wait=True, cancel_futures=True)
-            raise
-    return RunSummary([by_k[k] for k in range(n)])
+    calls = [(resolved, k, out, video if k == 0 else None, on_start) for k in range(n)]
+    results = []
+    for k, result in enumerate(ordered_in_workers(run_episode, calls, jobs)):
+        results.append(result)
+        if on_episode is not None:
+            on_episode(k, result)
+    return RunSummary(results)
 
 
 def run_episode(

@@ -20,11 +20,8 @@ learner's failures are the states it needs the expert's commands at.
 from __future__ import annotations
 
 import argparse
-import multiprocessing
 import sys
 import time
-from collections.abc import Iterator
-from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -34,7 +31,7 @@ import numpy as np
 from core.config import ResolvedRun, load_config, resolve
 from core.registry import BuildContext, default_registry
 from core.runtime.episode import Episode, EpisodeSettings
-from core.runtime.jobs import add_jobs_argument
+from core.runtime.jobs import add_jobs_argument, ordered_in_workers
 from core.runtime.run import build_parts
 from core.runtime.safety import SafetyConfig
 from policies.umi_diffusion.dataset import DatasetWriter
@@ -161,32 +158,6 @@ def record_episode(recipe: EpisodeRecipe, seed: int) -> RecordedEpisode:
     )
 
 
-def recorded_in_order(recipe: EpisodeRecipe, seeds: list[int], jobs: int) -> Iterator[RecordedEpisode]:
-    """The episodes of ``seeds`` in that order, recorded one by one or by ``jobs`` worker processes
-    (started fresh; each episode is a function of its seed, so the data are the same)."""
-    if jobs < 1:
-        raise ValueError(f"jobs must be at least 1, got {jobs}")
-    if jobs == 1 or len(seeds) == 1:
-        for seed in seeds:
-            yield record_episode(recipe, seed)
-        return
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=min(jobs, len(seeds)), mp_context=context) as pool:
-        # at most 2 jobs episodes from the one written next on: the workers stay busy while a
-        # long episode is awaited, and finished ones wait in memory (an episode's frames, tens of MB)
-        pending: dict[int, Future] = {}
-        next_to_submit = 0
-        try:
-            for k in range(len(seeds)):
-                while next_to_submit < len(seeds) and next_to_submit < k + 2 * jobs:
-                    pending[next_to_submit] = pool.submit(record_episode, recipe, seeds[next_to_submit])
-                    next_to_submit += 1
-                yield pending.pop(k).result()
-        except BaseException:
-            pool.shutdown(wait=True, cancel_futures=True)
-            raise
-
-
 def collect(config: Path, out: Path, episodes: int, image_size: int = 96, fps: float = UMI_CAMERA_FPS,
             keep_failures: bool = False, seed: int | None = None, log=print, perturb_m: float = 0.0,
             perturb_rad: float = 0.0, perturb_time_constant_s: float = 0.5, commands: bool = True,
@@ -214,7 +185,7 @@ def collect(config: Path, out: Path, episodes: int, image_size: int = 96, fps: f
     predictions = expert_predictions = 0  # DAgger: over the whole round
     seeds = [first_seed + k for k in range(episodes)]
     try:
-        for k, recorded in enumerate(recorded_in_order(recipe, seeds, jobs)):
+        for k, recorded in enumerate(ordered_in_workers(record_episode, [(recipe, seed) for seed in seeds], jobs)):
             successes += recorded.success
             if recorded.success or keep_failures:
                 writer = writer or DatasetWriter(out)

@@ -24,7 +24,7 @@ def test_workers_give_the_results_of_one_process_episode_for_episode(cup_short, 
     alone = run_episodes(cup_short, 3, output_dir=tmp_path / "one")
     seen: list[int] = []
     side_by_side = run_episodes(cup_short, 3, lambda k, r: seen.append(k), tmp_path / "two", jobs=2)
-    assert sorted(seen) == [0, 1, 2]  # each reported once, in the order they ended
+    assert seen == [0, 1, 2]  # each reported once, in seed order
     assert [r.seed for r in side_by_side.results] == [7, 8, 9]  # the summary keeps the seed order
     for a, b in zip(alone.results, side_by_side.results, strict=True):
         a, b = dataclasses.asdict(a), dataclasses.asdict(b)
@@ -52,7 +52,7 @@ def test_jobs_refuse_what_needs_the_episode_here_or_cannot_be_sent(cup_short, tm
         run_episodes(cup_short, 2, on_start=lambda k, e: None, jobs=2)
     task = dataclasses.replace(cup_short.task, entry=dataclasses.replace(cup_short.task.entry, factory=lambda o, c: None))
     local = dataclasses.replace(cup_short, task=task)
-    with pytest.raises(ValueError, match="cannot be pickled.*'module:attr'.*jobs = 1"):
+    with pytest.raises(ValueError, match="cannot be pickled.*'module:attr'.*lambdas.*jobs = 1"):
         run_episodes(local, 2, output_dir=tmp_path, jobs=2)
 
 
@@ -83,3 +83,15 @@ def test_the_demo_s_jobs_are_the_cores_this_process_may_use():
     assert 1 <= available_cores() <= (os.cpu_count() or 1)
     if hasattr(os, "sched_getaffinity"):
         assert available_cores() == len(os.sched_getaffinity(0))
+
+
+def test_calls_in_workers_come_back_in_order_and_their_errors_reach_the_caller():
+    import operator
+
+    from core.runtime.jobs import ordered_in_workers
+
+    calls = [(k, 8) for k in range(7)]
+    assert list(ordered_in_workers(operator.truediv, calls, 3)) == [k / 8 for k in range(7)]
+    assert list(ordered_in_workers(operator.truediv, calls, 1)) == [k / 8 for k in range(7)]
+    with pytest.raises(ZeroDivisionError):
+        list(ordered_in_workers(operator.truediv, [(1, 2), (1, 0), (3, 4)], 2))
