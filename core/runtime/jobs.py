@@ -14,6 +14,7 @@ import os
 import pickle
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any, TypeVar
 
 T = TypeVar("T")
@@ -24,8 +25,8 @@ def ordered_in_workers(function: Callable[..., T], calls: Sequence[tuple[Any, ..
     in that many worker processes (``function`` and its arguments must pickle), at most
     ``2 jobs`` calls from the one yielded next on, so the workers stay busy while a long one is
     awaited and few finished results wait in memory. An error in a call is raised here, the calls
-    not yet started are cancelled. A call that cannot be sent (a lambda in it) is refused before
-    any worker starts."""
+    not yet started are cancelled; a worker that dies is a ``RuntimeError`` saying what may have
+    killed it. A call that cannot be sent (a lambda in it) is refused before any worker starts."""
     if jobs < 1:
         raise ValueError(f"jobs must be at least 1, got {jobs}")
     if jobs == 1 or len(calls) <= 1:
@@ -49,7 +50,15 @@ def ordered_in_workers(function: Callable[..., T], calls: Sequence[tuple[Any, ..
                 while submitted < len(calls) and submitted < k + 2 * jobs:
                     pending[submitted] = pool.submit(function, *calls[submitted])
                     submitted += 1
-                yield pending.pop(k).result()
+                try:
+                    result = pending.pop(k).result()
+                except BrokenProcessPool:
+                    raise RuntimeError(
+                        "a worker process stopped abruptly: it was killed (out of memory?) or could not start (a "
+                        "script read from standard input cannot be imported again by its workers: save it to a "
+                        "file); run with jobs = 1 to see the error in this process"
+                    ) from None
+                yield result
         except BaseException:
             pool.shutdown(wait=True, cancel_futures=True)
             raise

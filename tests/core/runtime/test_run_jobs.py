@@ -95,3 +95,12 @@ def test_calls_in_workers_come_back_in_order_and_their_errors_reach_the_caller()
     assert list(ordered_in_workers(operator.truediv, calls, 1)) == [k / 8 for k in range(7)]
     with pytest.raises(ZeroDivisionError):
         list(ordered_in_workers(operator.truediv, [(1, 2), (1, 0), (3, 4)], 2))
+
+
+def test_a_worker_that_dies_is_a_clear_error():
+    import os
+
+    from core.runtime.jobs import ordered_in_workers
+
+    with pytest.raises(RuntimeError, match="worker process stopped abruptly.*jobs = 1"):
+        list(ordered_in_workers(os._exit, [(3,), (3,)], 2))
