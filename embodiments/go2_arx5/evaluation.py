@@ -40,6 +40,8 @@ from core.interfaces.policy import TrajectoryPolicy
 from core.interfaces.task import Task
 from core.registry import BuildContext, default_registry
 from core.runtime.episode import Episode, EpisodeParts, EpisodeSettings
+from core.runtime.jobs import add_jobs_argument, ordered_in_workers
+from core.runtime.metrics import EpisodeResult
 from core.runtime.safety import SafetyConfig
 from core.trajectory import Trajectory
 from embodiments.go2_arx5 import pinocchio_model as pm
@@ -163,28 +165,39 @@ def world_stance(embodiment: Go2Arx5) -> np.ndarray:
     return floor_frame(embodiment.standing_base_transform(), embodiment.nominal_base_height())
 
 
-def evaluate(controller: str, controller_options: dict, set_name: str, episodes: int, duration_s: float,
-             seed: int = 0, progress=None) -> dict[str, float]:
-    """Run ``episodes`` tracking episodes; returns the Table 1 metrics of the set."""
+def track_trajectory(controller: str, controller_options: dict, trajectory: Trajectory, duration_s: float,
+                     seed: int) -> tuple[EpisodeResult, tuple[float, float, bool, float, float]]:
+    """One tracking episode of ``trajectory`` (in this process or a worker): the episode's result
+    and its row (position error [m], orientation error [rad], survived, mean power by the paper's
+    formula and mechanical [W])."""
     registry = default_registry()
+    embodiment = Go2Arx5()
+    context = BuildContext(embodiment=embodiment, task_name="eval_floor", seed=seed)
+    ctrl = registry.get("controllers", controller).build(controller_options, context)
+    odometry = registry.get("odometry", "sim").build({}, context)
+    parts = EpisodeParts(embodiment, ctrl, odometry, TrajectoryFeed(trajectory),
+                         FloorTrackTask(duration_s, TerminationConfig()))  # fmt: skip
+    safety = SafetyConfig.model_validate({**embodiment.safety_overrides(), "start_gate": False})
+    episode = Episode(parts, EpisodeSettings(seed=seed, smoothing_window_s=0.0, safety=safety))
+    probe = PowerProbe(power_coefficients(embodiment.joint_names) * SUPPLY_V, episode.actuator.dof_adr)
+    episode.step_hooks.append(probe)
+    result = episode.run()
+    row = (result.position_error, result.orientation_error, result.survived,
+           probe.literal / max(1, probe.n), probe.mechanical / max(1, probe.n))  # fmt: skip
+    return result, row
+
+
+def evaluate(controller: str, controller_options: dict, set_name: str, episodes: int, duration_s: float,
+             seed: int = 0, progress=None, jobs: int = 1) -> dict[str, float]:
+    """Run ``episodes`` tracking episodes (``jobs``: worker processes side by side, the same
+    metrics); returns the Table 1 metrics of the set."""
     embodiment = Go2Arx5()
     T_task_tcp0 = start_tcp_pose(embodiment)
     trajectories = trajectory_set(set_name, episodes, duration_s, T_task_tcp0, seed, world_stance(embodiment))
-    termination = TerminationConfig()
-    k = power_coefficients(embodiment.joint_names) * SUPPLY_V
+    calls = [(controller, controller_options, traj, duration_s, seed + i) for i, traj in enumerate(trajectories)]
     rows = []
-    for i, traj in enumerate(trajectories):
-        context = BuildContext(embodiment=embodiment, task_name="eval_floor", seed=seed + i)
-        ctrl = registry.get("controllers", controller).build(controller_options, context)
-        odometry = registry.get("odometry", "sim").build({}, context)
-        parts = EpisodeParts(embodiment, ctrl, odometry, TrajectoryFeed(traj), FloorTrackTask(duration_s, termination))
-        safety = SafetyConfig.model_validate({**embodiment.safety_overrides(), "start_gate": False})
-        episode = Episode(parts, EpisodeSettings(seed=seed + i, smoothing_window_s=0.0, safety=safety))
-        probe = PowerProbe(k, episode.actuator.dof_adr)
-        episode.step_hooks.append(probe)
-        result = episode.run()
-        rows.append((result.position_error, result.orientation_error, result.survived,
-                     probe.literal / max(1, probe.n), probe.mechanical / max(1, probe.n)))
+    for i, (result, row) in enumerate(ordered_in_workers(track_trajectory, calls, jobs)):
+        rows.append(row)
         if progress is not None:
             progress(i, result)
     a = np.array(rows, dtype=float)
@@ -211,6 +224,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='the controller\'s options as a JSON object, e.g. \'{"tcp_max_speed_m_s": 3.0}\' '
                              "(validated by the plugin)")
     parser.add_argument("--csv", type=Path, help="write the table as CSV")
+    add_jobs_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -234,7 +248,7 @@ def run(args: argparse.Namespace) -> int:
             if (i + 1) % 10 == 0 or i + 1 == args.episodes:
                 console.print(f"  {set_name}: {i + 1}/{args.episodes} episodes, {time.perf_counter() - start:.0f} s")
 
-        r = evaluate(args.controller, options, set_name, args.episodes, args.duration, args.seed, progress)
+        r = evaluate(args.controller, options, set_name, args.episodes, args.duration, args.seed, progress, args.jobs)
         results[set_name] = r
         table.add_row(set_name, f"{r['episodes']:.0f}", f"{r['pos_err_cm']:.2f}", f"{r['orn_err_deg']:.2f}",
                       f"{r['survival_pct']:.1f}", f"{r['power_kw']:.2f}", f"{r['mech_power_kw']:.3f}")

@@ -29,6 +29,15 @@ def test_static_hold_tracks_and_survives(tmp_path):
     assert r["power_kw"] > 0.1 and 0.0 < r["mech_power_kw"] < r["power_kw"]
 
 
+def test_tracking_episodes_in_workers_give_the_same_metrics():
+    """``--jobs``: random trajectories (one falls, so survival and errors differ per episode)
+    tracked in two worker processes give the metrics of one process, to the last bit."""
+    alone = ev.evaluate("placo_wbc", {}, "random", 3, 4.0, seed=5)
+    side_by_side = ev.evaluate("placo_wbc", {}, "random", 3, 4.0, seed=5, jobs=2)
+    assert side_by_side == alone
+    assert 0.0 < alone["survival_pct"] < 100.0  # the episodes differ: a real comparison
+
+
 def test_a_forbidden_contact_or_a_fall_ends_the_episode():
     """As the episode checks it: the task's forbidden contacts, then the embodiment's fall."""
     from core.sim.scene import compile_scene
