@@ -13,7 +13,6 @@ episodes running alone take from it.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 
 from core.config import load_config, resolve
@@ -40,11 +39,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"jobs {jobs}: {args.episodes} episodes in {timings[jobs]:.1f} s "
               f"({timings[jobs] / args.episodes:.1f} s each)", flush=True)  # fmt: skip
 
-    def same(a, b) -> bool:
-        a, b = dataclasses.asdict(a), dataclasses.asdict(b)
-        return all(a[k] == b[k] for k in a if k not in ("wall_time_s", "log_path"))
-
-    equal = sum(same(a, b) for a, b in zip(summaries[1].results, summaries[args.jobs].results, strict=True))
+    pairs = zip(summaries[1].results, summaries[args.jobs].results, strict=True)
+    equal = sum(a.outcome_fields() == b.outcome_fields() for a, b in pairs)
     print(f"{args.embodiment}, {args.config}: speed-up with {args.jobs} jobs {timings[1] / timings[args.jobs]:.2f}x "
           f"(baseline: the same episodes one by one in this run); {equal} of {args.episodes} episodes identical; "
           f"successes {sum(r.success for r in summaries[1].results)} and "

@@ -9,7 +9,7 @@ Samples are taken at every controller step once a target exists.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -97,6 +97,13 @@ class EpisodeResult:
     #: that ends in success before it held that long (None: neither); a success reached and
     #: then undone (the cup picked up again) is not a ``success``
     success_reached_s: float | None = None
+
+    def outcome_fields(self) -> dict[str, object]:
+        """Every field but the host's (``wall_time_s``) and where the log went (``log_path``):
+        what two runs of the same seed must agree on, wherever and however they ran."""
+        fields = asdict(self)
+        del fields["wall_time_s"], fields["log_path"]
+        return fields
 
 
 @dataclass

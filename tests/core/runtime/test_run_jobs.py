@@ -27,10 +27,8 @@ def test_workers_give_the_results_of_one_process_episode_for_episode(cup_short, 
     assert seen == [0, 1, 2]  # each reported once, in seed order
     assert [r.seed for r in side_by_side.results] == [7, 8, 9]  # the summary keeps the seed order
     for a, b in zip(alone.results, side_by_side.results, strict=True):
-        a, b = dataclasses.asdict(a), dataclasses.asdict(b)
-        for measured_here in ("wall_time_s", "log_path"):  # the host's clock, and the folder asked for
-            del a[measured_here], b[measured_here]
-        assert a == b
+        assert a.outcome_fields() == b.outcome_fields()
+        assert "wall_time_s" not in a.outcome_fields() and a.outcome_fields()["seed"] == a.seed
     assert alone.results[0].position_error > 0.0  # the episodes did move (a real comparison)
     assert sorted(p.name for p in (tmp_path / "two").glob("*.mcap")) == [f"episode_00{k}.mcap" for k in range(3)]
 
