@@ -85,6 +85,11 @@ class RunSection(BaseModel):
         False, description="move the TCP to the task's ready pose before the policy starts (a policy trained on "
         "hand-held demonstrations, run on a robot that starts elsewhere; see core.runtime.ready_pose)"
     )
+    hold_after_release_m: float | None = Field(
+        None, gt=0, description="once the policy has closed the fingers on an object, opened them and withdrawn this far "
+        "above where it let go [m], hold the TCP there for the rest of the episode (a pick-and-place is done; "
+        "core.runtime.hold_after_release); unset: the policy runs to the time limit"
+    )
     tcp_response_of: str | None = Field(
         None, description="an embodiment plugin (e.g. 'umi_gripper', the body the policy was trained on): every other "
         "embodiment's tracked target first runs through that body's TCP response (with its default options), so it "

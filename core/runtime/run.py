@@ -13,6 +13,7 @@ from core.config import ResolvedRun
 from core.errors import ConfigError
 from core.registry import BuildContext
 from core.runtime.episode import Episode, EpisodeParts, EpisodeSettings
+from core.runtime.hold_after_release import HoldAfterRelease
 from core.runtime.jobs import ordered_in_workers
 from core.runtime.metrics import EpisodeResult, RunSummary
 from core.runtime.ready_pose import ReadyPoseFirst
@@ -31,6 +32,8 @@ def build_parts(resolved: ResolvedRun, seed: int, run_dir: Path | None = None) -
         policy=resolved.policy.build(context),
         task=resolved.task.build(context),
     )
+    if resolved.config.run.hold_after_release_m is not None:
+        parts.policy = HoldAfterRelease(parts.policy, resolved.config.run.hold_after_release_m)
     if resolved.config.run.start_at_ready_pose:
         T_task_ready = parts.task.ready_tcp_pose()
         if T_task_ready is None:
