@@ -32,6 +32,7 @@ import numpy as np
 
 from core import geometry as geo
 from core.config import load_config, resolve
+from core.interfaces.policy import innermost
 from core.registry import default_registry
 from core.runtime.run import run_episodes
 from core.runtime.zero_shot import on_embodiment
@@ -68,8 +69,7 @@ def capture(config_path: str, embodiment: str, seed: int, hidden: tuple[str, ...
     def on_start(k, episode):
         for geom in hidden:
             episode.model.geom(geom).rgba[3] = 0.0
-        policy = episode.parts.policy
-        inner = getattr(policy, "inner", policy)
+        inner = innermost(episode.parts.policy)
         inner_of.append(inner)
         predict = inner.predict
 

@@ -90,3 +90,10 @@ class PolicyWrapper(TrajectoryPolicy):
         if traj.frame != "task":
             raise ConfigError(f"{purpose} needs task-frame trajectories, the wrapped policy returned frame {traj.frame!r}")
         return traj
+
+
+def innermost(policy: TrajectoryPolicy) -> TrajectoryPolicy:
+    """The policy plugin a chain of :class:`PolicyWrapper` runs (``policy`` itself if it wraps none)."""
+    while isinstance(policy, PolicyWrapper):
+        policy = policy.inner
+    return policy

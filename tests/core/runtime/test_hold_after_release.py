@@ -8,7 +8,7 @@ import pytest
 from core import geometry as geo
 from core.config import parse_config, resolve
 from core.errors import ConfigError
-from core.interfaces.policy import TrajectoryPolicy
+from core.interfaces.policy import PolicyWrapper, TrajectoryPolicy, innermost
 from core.registry import default_registry
 from core.runtime.hold_after_release import HoldAfterRelease
 from core.runtime.ready_pose import ReadyPoseFirst
@@ -106,6 +106,7 @@ def test_the_option_wraps_the_policy_inside_the_ready_pose_move():
     policy = build_parts(resolved, 0).policy
     assert isinstance(policy, ReadyPoseFirst) and isinstance(policy.inner, HoldAfterRelease)
     assert policy.inner.withdraw_m == 0.05
+    assert innermost(policy) is policy.inner.inner and not isinstance(innermost(policy), PolicyWrapper)
     with pytest.raises(ConfigError, match="hold_after_release_m"):
         parse_config(_cup_run(hold_after_release_m=-0.01))
 

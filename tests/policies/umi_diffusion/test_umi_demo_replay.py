@@ -52,8 +52,9 @@ def _replay(ds, inputs=None, episode_length_s=None, **options):
     ``(frame, network input batch)`` of every prediction."""
     cfg = load_config(CONFIG)
     opts = {"checkpoint": CHECKPOINT, "augmentation": "deterministic", "num_threads": 1} | options
-    # the hand-held gripper starts at the ready pose: no move first, the policy object is the plugin's own
-    cfg = cfg.with_run(seed=SEED, start_at_ready_pose=False)
+    # the hand-held gripper starts at the ready pose: no move first, and no hold after the release
+    # (a run wrapper, tested on its own): the policy object is the plugin's own
+    cfg = cfg.with_run(seed=SEED, start_at_ready_pose=False, hold_after_release_m=None)
     cfg = cfg.model_copy(update={"policy": PluginChoice(name="umi_diffusion", options=opts)})
     resolved = resolve(cfg, default_registry(), source=CONFIG)
     parts = build_parts(resolved, SEED)
