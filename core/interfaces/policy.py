@@ -16,6 +16,9 @@ Invariants (checked by :mod:`core.testing.policy`):
   works from the first tick; a wrapper that first does something else (the move to the ready
   pose) gives the time it handed over, ``None`` until then. The task's time limit counts from
   there.
+* ``finished_at`` is when the policy declared its task done and began to hold [s on the run's
+  clock], ``None`` while it is not (the default: a policy that runs to the time limit). The
+  runtime logs it once as a ``policy_finished`` event.
 """
 
 from __future__ import annotations
@@ -49,6 +52,11 @@ class TrajectoryPolicy(ABC):
         """When the policy began the task [s]; ``None``: not yet (see the module docstring)."""
         return 0.0
 
+    @property
+    def finished_at(self) -> float | None:
+        """When the policy declared its task done [s]; ``None``: not (see the module docstring)."""
+        return None
+
     def reset(self, seed: int) -> None:
         """Start a new episode (scripted experts clear their plan, diffusion models reseed)."""
 
@@ -73,6 +81,10 @@ class PolicyWrapper(TrajectoryPolicy):
     @property
     def started_at(self) -> float | None:
         return self.inner.started_at
+
+    @property
+    def finished_at(self) -> float | None:
+        return self.inner.finished_at
 
     def reset(self, seed: int) -> None:
         self.inner.reset(seed)

@@ -166,6 +166,9 @@ class Episode:
                 traj = traj.in_frame(obs.T_task_tcp, "task")
             elif traj.frame != "task":
                 raise TrajectoryError(f"trajectory frame {traj.frame!r} is neither 'task' nor 'tcp'")
+            finished = self.parts.policy.finished_at
+            if finished is not None and not any(kind == "policy_finished" for _, kind, _ in self.events):
+                self.record(finished, "policy_finished", "the policy declared its task done and holds", log)
             return traj
         except TrajectoryError as exc:
             reason = f"policy output rejected: {exc}"

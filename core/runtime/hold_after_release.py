@@ -59,6 +59,11 @@ class HoldAfterRelease(PolicyWrapper):
         #: when the hold began [s on the run's clock]; None: not (yet)
         self.done_at: float | None = None
 
+    @property
+    def finished_at(self) -> float | None:
+        """When the hold began (the withdrawal was seen), else the inner policy's."""
+        return self.done_at if self.done_at is not None else self.inner.finished_at
+
     def reset(self, seed: int) -> None:
         super().reset(seed)
         self.reset_state()

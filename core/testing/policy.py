@@ -44,6 +44,14 @@ def check_started_at_is_a_time_or_none(subject) -> None:
     )
 
 
+@check("policies")
+def check_a_new_episode_is_not_finished(subject) -> None:
+    """``finished_at`` says when the policy declared its task done: a new episode is not."""
+    policy = subject.instance
+    policy.reset(0)
+    assert policy.finished_at is None, f"finished_at must be None after reset, got {policy.finished_at!r}"
+
+
 @check("policies", only_if=lambda s: not s.instance.observation_spec.privileged)
 def check_predict_returns_a_future_trajectory(subject) -> None:
     """Policies that need a task's privileged state are checked by their task's episode tests."""

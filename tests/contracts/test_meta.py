@@ -116,6 +116,33 @@ def test_a_policy_with_a_negative_start_fails_its_check():
         run_checks(entry, default_registry())
 
 
+def test_a_policy_finished_before_it_starts_fails_its_check():
+    """The policy suite catches a ``finished_at`` set in a new episode."""
+    import pytest
+    from pydantic import BaseModel
+
+    from core.interfaces.policy import TrajectoryPolicy
+    from core.registry import PluginEntry
+    from core.testing.runner import ContractFailure, run_checks
+    from core.trajectory import Trajectory
+
+    class FinishedFromTheStart(TrajectoryPolicy):
+        @property
+        def finished_at(self):
+            return 0.0
+
+        def predict(self, obs):
+            return Trajectory.hold(obs.t, obs.T_task_tcp, obs.gripper_width)
+
+    class NoOptions(BaseModel):
+        pass
+
+    entry = PluginEntry(kind="policies", name="finished_from_the_start", options=NoOptions, origin="test",
+                        factory=lambda o, c: FinishedFromTheStart())  # fmt: skip
+    with pytest.raises(ContractFailure, match="check_a_new_episode_is_not_finished"):
+        run_checks(entry, default_registry())
+
+
 def test_a_body_that_declares_the_wrong_tcp_response_fails_its_check():
     """The embodiment suite measures a floating body against the response it declares."""
     from dataclasses import replace

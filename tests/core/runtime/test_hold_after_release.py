@@ -18,6 +18,7 @@ from core.umi import R_TCP_DOWN
 from core.values import Observation
 
 OPEN, CLOSED, CUP = 0.085, 0.0, 0.06
+READY = geo.make_transform(R_TCP_DOWN, np.array([0.1, -0.05, 0.08]))
 
 
 class _Widths(TrajectoryPolicy):
@@ -53,6 +54,7 @@ def test_a_release_then_a_withdrawal_holds_the_pose_of_that_moment_with_the_fing
     trajs = _run(policy, [(0.10, OPEN), (0.02, 0.07), (0.05, CUP), (0.03, CUP), (0.05, OPEN), (0.08, OPEN),
                           (0.02, OPEN), (0.01, OPEN)])  # fmt: skip
     assert policy.phase == "done" and policy.done_at == pytest.approx(0.4 * 5)
+    assert policy.finished_at == policy.done_at and ReadyPoseFirst(policy, READY).finished_at == policy.done_at
     assert policy.release_height_m == pytest.approx(0.03)  # where the command opened
     assert inner.calls.count("predict") == 6  # not run once done
     held = trajs[5:]
@@ -85,7 +87,7 @@ def test_reset_runs_the_policy_again():
     _run(policy, [(0.02, CUP), (0.02, CUP), (0.07, OPEN)])
     assert policy.phase == "done"
     policy.reset(1)
-    assert policy.phase == "free" and policy.done_at is None and policy.hold is None
+    assert policy.phase == "free" and policy.done_at is None and policy.hold is None and policy.finished_at is None
     policy.predict(_obs(0.0, 0.07, OPEN))
     assert inner.calls.count("predict") == 4  # 3 before the hold (the last found it), 1 after the reset
 
@@ -116,6 +118,8 @@ def test_the_scripted_expert_placing_a_cup_is_held_after_its_retreat_and_still_s
     holds: list[float | None] = []
     summary = run_episodes(resolved, 1, on_start=lambda k, episode: holds.append(episode.parts.policy))
     (policy,) = holds
-    assert summary.results[0].success
+    (result,) = summary.results
+    assert result.success
     assert policy.done_at is not None and policy.release_height_m is not None
+    assert [(t, kind) for t, kind, _ in result.events if kind == "policy_finished"] == [(policy.done_at, "policy_finished")]
     assert policy.hold[0][2, 3] >= policy.release_height_m + 0.04
