@@ -47,14 +47,14 @@ class HoldAfterRelease(PolicyWrapper):
                               f"{closed_below_m} and {open_above_m}")  # fmt: skip
         self.withdraw_m = withdraw_m
         self.closed_below_m, self.open_above_m, self.object_width_m = closed_below_m, open_above_m, object_width_m
-        self.reset_state()
+        self._clear_state()
 
-    def reset_state(self) -> None:
+    def _clear_state(self) -> None:
         #: "free" (no object held), "grasped", "released" or "done"
         self.phase = "free"
         #: task z [m] of the TCP where the policy let go (None before a release)
         self.release_height_m: float | None = None
-        #: the hold, once done
+        #: the hold once done: (T_task_tcp (4, 4), gripper width [m])
         self.hold: tuple[np.ndarray, float] | None = None
         #: when the hold began [s on the run's clock]; None: not (yet)
         self.done_at: float | None = None
@@ -66,7 +66,7 @@ class HoldAfterRelease(PolicyWrapper):
 
     def reset(self, seed: int) -> None:
         super().reset(seed)
-        self.reset_state()
+        self._clear_state()
 
     def observe(self, obs: Observation) -> None:
         if self.phase != "done":
