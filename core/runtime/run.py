@@ -42,6 +42,26 @@ def build_parts(resolved: ResolvedRun, seed: int, run_dir: Path | None = None) -
     return parts
 
 
+def episode_settings(resolved: ResolvedRun, parts: EpisodeParts, seed: int, log_path: Path | None = None) -> EpisodeSettings:
+    """The run config's settings for one episode of ``parts`` with ``seed``: its ``[run]`` fields,
+    the safety layer's thresholds (``[safety]`` over the embodiment's overrides over the defaults)
+    and the TCP response; an MCAP log at ``log_path`` (None: none)."""
+    cfg = resolved.config.run
+    return EpisodeSettings(
+        seed=seed,
+        episode_length_s=cfg.episode_length_s,
+        smoothing_window_s=cfg.smoothing_window_s,
+        trajectory_interpolation=cfg.trajectory_interpolation,
+        policy_latency_s=cfg.policy_latency_s,
+        success_hold_s=cfg.success_hold_s,
+        end_on_success=cfg.end_on_success,
+        safety=SafetyConfig.model_validate({**parts.embodiment.safety_overrides(), **resolved.config.safety}),
+        log_path=log_path,
+        log_images=cfg.log_images,
+        tcp_response=resolved.tcp_response,
+    )
+
+
 def run_episodes(
     resolved: ResolvedRun,
     episodes: int | None = None,
@@ -85,21 +105,7 @@ def run_episode(
     cfg = resolved.config.run
     seed = cfg.seed + k
     parts = build_parts(resolved, seed, out)
-    safety = SafetyConfig.model_validate({**parts.embodiment.safety_overrides(), **resolved.config.safety})
-    settings = EpisodeSettings(
-        seed=seed,
-        episode_length_s=cfg.episode_length_s,
-        smoothing_window_s=cfg.smoothing_window_s,
-        trajectory_interpolation=cfg.trajectory_interpolation,
-        policy_latency_s=cfg.policy_latency_s,
-        success_hold_s=cfg.success_hold_s,
-        end_on_success=cfg.end_on_success,
-        safety=safety,
-        log_path=out / f"episode_{k:03d}.mcap" if cfg.log_mcap else None,
-        log_images=cfg.log_images,
-        tcp_response=resolved.tcp_response,
-    )
-    episode = Episode(parts, settings)
+    episode = Episode(parts, episode_settings(resolved, parts, seed, out / f"episode_{k:03d}.mcap" if cfg.log_mcap else None))
     recorder = None
     if video is not None:
         from core.runtime.video import VideoRecorder

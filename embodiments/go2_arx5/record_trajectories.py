@@ -25,9 +25,8 @@ from core.capabilities import Capability
 from core.config import load_config, resolve
 from core.errors import ConfigError
 from core.registry import BuildContext, default_registry
-from core.runtime.episode import Episode, EpisodeSettings
-from core.runtime.run import build_parts
-from core.runtime.safety import SafetyConfig
+from core.runtime.episode import Episode
+from core.runtime.run import build_parts, episode_settings
 from embodiments.go2_arx5.rl_wbc.training.samplers import save_recorded
 from embodiments.go2_arx5.stance import floor_frame
 
@@ -54,9 +53,7 @@ def record(config: Path, out: Path, episodes: int, log=print, stance_for: str | 
     positions, rotvecs, ends = [], [], []
     for k in range(episodes):
         parts = build_parts(resolved, cfg.seed + k)
-        safety = SafetyConfig.model_validate({**parts.embodiment.safety_overrides(), **resolved.config.safety})
-        episode = Episode(parts, EpisodeSettings(seed=cfg.seed + k, episode_length_s=cfg.episode_length_s,
-                                                 smoothing_window_s=cfg.smoothing_window_s, safety=safety))
+        episode = Episode(parts, episode_settings(resolved, parts, cfg.seed + k))
         samples: list[np.ndarray] = []
 
         def probe(ep: Episode, samples=samples) -> None:

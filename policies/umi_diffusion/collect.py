@@ -30,10 +30,9 @@ import numpy as np
 
 from core.config import ResolvedRun, load_config, resolve
 from core.registry import BuildContext, default_registry
-from core.runtime.episode import Episode, EpisodeSettings
+from core.runtime.episode import Episode
 from core.runtime.jobs import add_jobs_argument, ordered_in_workers
-from core.runtime.run import build_parts
-from core.runtime.safety import SafetyConfig
+from core.runtime.run import build_parts, episode_settings
 from policies.umi_diffusion.dataset import DatasetWriter
 from policies.umi_diffusion.expert_commands import CommandRecorder, ShadowedPolicy
 from policies.umi_diffusion.perturb import PerturbedPolicy
@@ -127,7 +126,7 @@ class RecordedEpisode:
 
 def record_episode(recipe: EpisodeRecipe, seed: int) -> RecordedEpisode:
     """Run one episode of ``recipe`` with ``seed`` and record it (in this process or a worker)."""
-    resolved, cfg = recipe.resolved, recipe.resolved.config.run
+    resolved = recipe.resolved
     parts = build_parts(resolved, seed)
     recorder_of_commands = CommandRecorder(parts.policy) if recipe.commands else None
     driver = recorder_of_commands or parts.policy  # the expert's own, unperturbed commands
@@ -138,11 +137,7 @@ def record_episode(recipe: EpisodeRecipe, seed: int) -> RecordedEpisode:
         driver = ShadowedPolicy(recipe.learner_run.policy.build(context), recorder_of_commands, recipe.takeover_m,
                                 recipe.takeover_rad)  # fmt: skip
     parts = replace(parts, policy=driver)
-    safety = SafetyConfig.model_validate({**parts.embodiment.safety_overrides(), **resolved.config.safety})
-    episode = Episode(parts, EpisodeSettings(seed=seed, episode_length_s=cfg.episode_length_s,
-                                             smoothing_window_s=cfg.smoothing_window_s,
-                                             trajectory_interpolation=cfg.trajectory_interpolation,
-                                             safety=safety))  # fmt: skip
+    episode = Episode(parts, episode_settings(resolved, parts, seed))
     recorder = DemoRecorder(episode, recipe.image_size, recipe.fps, commands=recorder_of_commands)
     episode.step_hooks.append(recorder)
     try:
