@@ -34,7 +34,7 @@ from core.runtime.episode import Episode
 from core.runtime.jobs import add_jobs_argument, ordered_in_workers
 from core.runtime.run import build_parts, episode_settings
 from policies.umi_diffusion.dataset import DatasetWriter
-from policies.umi_diffusion.expert_commands import CommandRecorder, ShadowedPolicy
+from policies.umi_diffusion.expert_commands import CommandRecorder, ShadowedPolicy, expert_share
 from policies.umi_diffusion.perturb import PerturbedPolicy
 
 UMI_CAMERA_FPS = 59.94
@@ -189,7 +189,7 @@ def collect(config: Path, out: Path, episodes: int, image_size: int = 96, fps: f
             if recorded.predictions is not None:
                 predictions += recorded.predictions
                 expert_predictions += recorded.expert_predictions
-                share = f", expert drove {recorded.expert_predictions / max(recorded.predictions, 1):.0%}"
+                share = f", expert drove {expert_share(recorded.expert_predictions, recorded.predictions):.0%}"
             log(f"episode {k + 1}/{episodes} seed {recorded.seed}: {'success' if recorded.success else 'failure'}"
                 f"{share}, {recorded.frames} frames, kept {len(writer) if writer else 0}, "
                 f"{time.perf_counter() - start:.0f} s")  # fmt: skip
@@ -201,7 +201,7 @@ def collect(config: Path, out: Path, episodes: int, image_size: int = 96, fps: f
     log(f"wrote {out}: {len(writer)} episodes, {writer.frames} frames of {image_size}x{image_size} px at {fps:g} fps")
     summary = {"episodes": float(episodes), "kept": float(len(writer)), "success_rate": successes / episodes}
     if learner_run is not None:
-        summary["expert_share"] = expert_predictions / predictions if predictions else 0.0
+        summary["expert_share"] = expert_share(expert_predictions, predictions)
         log(f"DAgger round: the expert drove {summary['expert_share']:.1%} of {predictions} predictions; "
             f"{successes} of {episodes} episodes succeeded with its help")  # fmt: skip
     return summary

@@ -86,7 +86,7 @@ class ShadowedPolicy(TrajectoryPolicy):
 
     @property
     def expert_share(self) -> float:
-        return self.expert_predictions / self.predictions if self.predictions else 0.0
+        return expert_share(self.expert_predictions, self.predictions)
 
     def observe(self, obs: Observation) -> None:
         self.learner.observe(obs)
@@ -102,3 +102,8 @@ class ShadowedPolicy(TrajectoryPolicy):
         self.predictions += 1
         self.expert_predictions += self.expert_driving
         return expert_traj if self.expert_driving else learner_traj
+
+
+def expert_share(expert_predictions: int, predictions: int) -> float:
+    """The fraction of ``predictions`` the expert drove (0 without predictions): of one episode or a round."""
+    return expert_predictions / predictions if predictions else 0.0
