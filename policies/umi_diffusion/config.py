@@ -43,6 +43,12 @@ class UmiDiffusionOptions(BaseModel):
         "than 1 the policy runs their medoid, the sample closest to all the others (consensus.py). 1: UMI's single "
         "sample. Needs initial_noise = 'fresh' (otherwise the samples are all the same)",
     )
+    sample_selection: Literal["medoid", "coherent"] = Field(
+        "medoid",
+        description="which of the consensus_samples runs: 'medoid' = the one closest to all the others; 'coherent' = "
+        "the one that best continues the previous plan over their overlap (TCP positions and rotations; the "
+        "first prediction of an episode takes the medoid) (consensus.py)",
+    )
     latency_s: float = Field(
         0.0, ge=0, description="policy-to-robot action latency [s]: every step is scheduled this much earlier"
     )
@@ -85,4 +91,7 @@ class UmiDiffusionOptions(BaseModel):
         if self.consensus_samples > 1 and self.initial_noise != "fresh":
             raise ValueError(f"consensus_samples = {self.consensus_samples} needs initial_noise = 'fresh': with "
                              f"{self.initial_noise!r} every sample starts from the same noise, so all are the same")  # fmt: skip
+        if self.sample_selection != "medoid" and self.consensus_samples < 2:
+            raise ValueError(f"sample_selection = {self.sample_selection!r} chooses among several samples: set "
+                             "consensus_samples to 2 or more (4 costs about 2.7x the inference time of 1)")  # fmt: skip
         return self

@@ -2,7 +2,7 @@
 
 Each ``predict(obs)`` adds ``obs`` to the policy's own observation history, assembles the UMI
 inputs at ``obs.t`` (:mod:`.observation`), samples an action chunk with DDIM (:mod:`.model`;
-with ``consensus_samples`` K, K chunks and their medoid, :mod:`.consensus`) and returns it as
+with ``consensus_samples`` K, K chunks and the one ``sample_selection`` picks, :mod:`.consensus`) and returns it as
 a task-frame trajectory (:mod:`.action`): step ``k`` at ``obs.t + k * dt - latency``, relative
 poses composed onto ``obs.T_task_tcp`` (UMI) or, with ``anchor = "planned"``, onto the
 policy's previous plan at ``obs.t``.
@@ -37,7 +37,7 @@ from core.values import Observation
 from policies.umi_diffusion.action import decode_actions
 from policies.umi_diffusion.augment import ImageTransform
 from policies.umi_diffusion.config import UmiDiffusionOptions
-from policies.umi_diffusion.consensus import medoid_index
+from policies.umi_diffusion.consensus import coherent_index, medoid_index
 from policies.umi_diffusion.ddim import DDIMSampler
 from policies.umi_diffusion.image_transform import inference_image_transform
 from policies.umi_diffusion.loader import load_model
@@ -152,9 +152,20 @@ class UmiDiffusionPolicy(TrajectoryPolicy):
         batch = {k: torch.from_numpy(v)[None].to(self.device) for k, v in inputs.items()}
         samples = self.model.predict_action(batch, self._generator, self._initial_sample,
                                             samples_per_observation=self.options.consensus_samples)  # fmt: skip
-        if len(samples) > 1:
-            samples = samples[medoid_index(self.model.normalizer.field("action").normalize(samples))][None]
-        actions = samples[0].cpu().double().numpy()
-        self._plan = decode_actions(actions, self.anchor_pose(obs), obs.t, self.action_dt, self.options.latency_s,
-                                    self.options.gripper_width_offset_m, self.open_width)  # fmt: skip
+        anchor = self.anchor_pose(obs)
+        plans = [decode_actions(actions, anchor, obs.t, self.action_dt, self.options.latency_s,
+                                self.options.gripper_width_offset_m, self.open_width)
+                 for actions in samples.cpu().double().numpy()]  # fmt: skip
+        self._plan = plans[self._selected(samples, plans, obs.t)]
         return self._plan
+
+    def _selected(self, samples: torch.Tensor, plans: list[Trajectory], t: float) -> int:
+        """Which of the ``samples`` ``(K, horizon, action_dim)``, decoded as ``plans``, runs
+        (``sample_selection``, :mod:`.consensus`)."""
+        if len(plans) == 1:
+            return 0
+        if self.options.sample_selection == "coherent" and self._plan is not None:
+            index = coherent_index(plans, self._plan, t)
+            if index is not None:
+                return index
+        return medoid_index(self.model.normalizer.field("action").normalize(samples))
