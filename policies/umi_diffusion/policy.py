@@ -2,10 +2,10 @@
 
 Each ``predict(obs)`` adds ``obs`` to the policy's own observation history, assembles the UMI
 inputs at ``obs.t`` (:mod:`.observation`), samples an action chunk with DDIM (:mod:`.model`;
-with ``consensus_samples`` K, K chunks and the one ``sample_selection`` picks, :mod:`.consensus`) and returns it as
-a task-frame trajectory (:mod:`.action`): step ``k`` at ``obs.t + k * dt - latency``, relative
-poses composed onto ``obs.T_task_tcp`` (UMI) or, with ``anchor = "planned"``, onto the
-policy's previous plan at ``obs.t``.
+with ``consensus_samples`` K, K chunks and the one ``sample_selection`` picks,
+:mod:`.consensus`) and returns it as a task-frame trajectory (:mod:`.action`): step ``k`` at
+``obs.t + k * dt - latency``, relative poses composed onto ``obs.T_task_tcp`` (UMI) or, with
+``anchor = "planned"``, onto the policy's previous plan at ``obs.t``.
 
 Why the planned anchor: the actions are the demonstration's *measured* future poses relative to
 the current one. A controller that lags its target by ``e`` when a new chunk arrives restarts
@@ -152,20 +152,24 @@ class UmiDiffusionPolicy(TrajectoryPolicy):
         batch = {k: torch.from_numpy(v)[None].to(self.device) for k, v in inputs.items()}
         samples = self.model.predict_action(batch, self._generator, self._initial_sample,
                                             samples_per_observation=self.options.consensus_samples)  # fmt: skip
-        anchor = self.anchor_pose(obs)
-        plans = [decode_actions(actions, anchor, obs.t, self.action_dt, self.options.latency_s,
-                                self.options.gripper_width_offset_m, self.open_width)
-                 for actions in samples.cpu().double().numpy()]  # fmt: skip
-        self._plan = plans[self._selected(samples, plans, obs.t)]
+        self._plan = self._chosen_plan(samples, self.anchor_pose(obs), obs.t)
         return self._plan
 
-    def _selected(self, samples: torch.Tensor, plans: list[Trajectory], t: float) -> int:
-        """Which of the ``samples`` ``(K, horizon, action_dim)``, decoded as ``plans``, runs
-        (``sample_selection``, :mod:`.consensus`)."""
-        if len(plans) == 1:
-            return 0
+    def _chosen_plan(self, samples: torch.Tensor, anchor: np.ndarray, t: float) -> Trajectory:
+        """The task-frame plan of the one of ``samples`` ``(K, horizon, action_dim)`` that runs
+        (``sample_selection``, :mod:`.consensus`), composed onto ``anchor`` at observation time
+        ``t`` [s]; only the coherent choice decodes them all."""
+        actions = samples.cpu().double().numpy()
+
+        def plan(k: int) -> Trajectory:
+            return decode_actions(actions[k], anchor, t, self.action_dt, self.options.latency_s,
+                                  self.options.gripper_width_offset_m, self.open_width)  # fmt: skip
+
+        if len(actions) == 1:
+            return plan(0)
         if self.options.sample_selection == "coherent" and self._plan is not None:
+            plans = [plan(k) for k in range(len(actions))]
             index = coherent_index(plans, self._plan, t)
             if index is not None:
-                return index
-        return medoid_index(self.model.normalizer.field("action").normalize(samples))
+                return plans[index]
+        return plan(medoid_index(self.model.normalizer.field("action").normalize(samples)))
