@@ -42,8 +42,8 @@ from core.capabilities import Capability
 from core.config import load_config, resolve
 from core.errors import ConfigError
 from core.registry import default_registry
-from core.runtime.episode import Episode, EpisodeSettings
-from core.runtime.run import build_parts
+from core.runtime.episode import Episode
+from core.runtime.run import build_parts, episode_settings
 from embodiments.umi_gripper.embodiment import pose_to_q
 from policies.umi_diffusion.dataset import DatasetWriter, UmiDataset, open_dataset
 from policies.umi_diffusion.pretrain import key_frames
@@ -161,7 +161,7 @@ def collect_views(config: Path, reference: Path, out: Path, scenes: int, views_p
     if not parts.embodiment.has(Capability.FLOATING):
         raise ConfigError(f"collect-views teleports the gripper: the run config's embodiment must be floating "
                           f"(umi_gripper), not {parts.embodiment.name!r}")  # fmt: skip
-    episode = Episode(parts, EpisodeSettings(seed=first_seed))
+    episode = Episode(parts, episode_settings(resolved, parts, first_seed))
     task, actuator = parts.task, episode.actuator
     T_base_task = geo.invert_transform(actuator.T_world_base()) @ task.T_world_task
     renderer = mujoco.Renderer(episode.model, image_size, image_size)
@@ -172,7 +172,7 @@ def collect_views(config: Path, reference: Path, out: Path, scenes: int, views_p
     try:
         with DatasetWriter(out) as writer:
             for k in range(scenes):
-                episode.settings = EpisodeSettings(seed=first_seed + k)
+                episode.settings = episode_settings(resolved, parts, first_seed + k)
                 episode.reset()
                 scene = {name: T for name, T in task.privileged_state(episode.model, episode.data).items()
                          if np.shape(T) == (4, 4)}  # fmt: skip
