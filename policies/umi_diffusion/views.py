@@ -31,7 +31,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import mujoco
@@ -161,7 +161,8 @@ def collect_views(config: Path, reference: Path, out: Path, scenes: int, views_p
     if not parts.embodiment.has(Capability.FLOATING):
         raise ConfigError(f"collect-views teleports the gripper: the run config's embodiment must be floating "
                           f"(umi_gripper), not {parts.embodiment.name!r}")  # fmt: skip
-    episode = Episode(parts, episode_settings(resolved, parts, first_seed))
+    settings = episode_settings(resolved, parts, first_seed)
+    episode = Episode(parts, settings)
     task, actuator = parts.task, episode.actuator
     T_base_task = geo.invert_transform(actuator.T_world_base()) @ task.T_world_task
     renderer = mujoco.Renderer(episode.model, image_size, image_size)
@@ -172,7 +173,7 @@ def collect_views(config: Path, reference: Path, out: Path, scenes: int, views_p
     try:
         with DatasetWriter(out) as writer:
             for k in range(scenes):
-                episode.settings = episode_settings(resolved, parts, first_seed + k)
+                episode.settings = replace(settings, seed=first_seed + k)
                 episode.reset()
                 scene = {name: T for name, T in task.privileged_state(episode.model, episode.data).items()
                          if np.shape(T) == (4, 4)}  # fmt: skip
