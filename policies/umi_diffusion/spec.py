@@ -251,6 +251,7 @@ class PolicySpec:
                 kernel_size=int(get("policy.kernel_size")),
                 n_groups=int(get("policy.n_groups")),
                 cond_predict_scale=bool(get("policy.cond_predict_scale")),
+                global_cond_mlp_dim=int(get("policy.global_cond_mlp_dim", 0)),
             ),
             scheduler=SchedulerConfig.from_cfg(get("policy.noise_scheduler")),
             num_inference_steps=int(get("policy.num_inference_steps")),
@@ -284,13 +285,29 @@ class PolicySpec:
         key = "model.mid_modules.0.cond_encoder.1.weight"
         if key not in sd:
             raise CheckpointError(f"{source}: the weights have no {key!r}: not a ConditionalUnet1D under 'model.'")
+        observations = (
+            f"observations {self.unet.global_cond_dim} "
+            f"({', '.join(f'{k.name} {k.horizon}x{k.shape}' for k in self.obs if not k.ignore_by_policy)})"
+        )
+        mlp, mlp_key = self.unet.global_cond_mlp_dim, "model.global_cond_encoder.0.weight"
+        if mlp and mlp_key not in sd:
+            raise CheckpointError(f"{source}: the config sets policy.global_cond_mlp_dim = {mlp}, but the weights have "
+                                  f"no {mlp_key!r}: remove the setting or use the checkpoint it was trained with")
+        if not mlp and mlp_key in sd:
+            raise CheckpointError(f"{source}: the weights have a condition MLP ({mlp_key!r}, "
+                                  f"{int(sd[mlp_key].shape[0])} wide), but the config has no policy.global_cond_mlp_dim: "
+                                  "set it to that width")  # fmt: skip
+        if mlp and tuple(sd[mlp_key].shape) != (mlp, self.unet.global_cond_dim):
+            raise CheckpointError(f"{source}: the condition MLP's first layer is {tuple(sd[mlp_key].shape)}, but "
+                                  f"policy.global_cond_mlp_dim = {mlp} and the {observations} need "
+                                  f"({mlp}, {self.unet.global_cond_dim})")  # fmt: skip
         width = int(sd[key].shape[1])
-        want = self.unet.diffusion_step_embed_dim + self.unet.global_cond_dim
+        want = self.unet.film_cond_dim
         if width != want:
+            inputs = f"condition MLP {mlp}" if mlp else observations
             raise CheckpointError(
                 f"{source}: the U-Net's condition is {width} wide, but step embedding "
-                f"{self.unet.diffusion_step_embed_dim} + observations {self.unet.global_cond_dim} "
-                f"({', '.join(f'{k.name} {k.horizon}x{k.shape}' for k in self.obs if not k.ignore_by_policy)}) = {want}"
+                f"{self.unet.diffusion_step_embed_dim} + {inputs} = {want}"
             )
 
 

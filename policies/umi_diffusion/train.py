@@ -169,7 +169,7 @@ def copy_policy(model: UmiDiffusionModel, checkpoint: str | os.PathLike, device:
     ours, theirs = model.spec.scheduler.prediction_type, donor_spec.scheduler.prediction_type
     if ours != theirs:
         raise ConfigError(f"{checkpoint} predicts the {theirs}, this training the {ours}: give --prediction-type {theirs}")
-    _load_into(model, donor, str(checkpoint), "the same --size, image size and observation horizons")
+    _load_into(model, donor, str(checkpoint), "the same --size, image size, observation horizons and --condition-mlp-dim")
 
 
 def _load_into(target: torch.nn.Module, donor: torch.nn.Module, what: str, fix: str) -> None:
@@ -206,6 +206,7 @@ def train_policy(
     image_obs_horizon: int = 2,
     low_dim_obs_horizon: int = 2,
     low_dim_noise: float = 0.0,
+    condition_mlp_dim: int = 0,
     use_commands: bool = True,
     encoder_from: str | os.PathLike | None = None,
     init_from: str | os.PathLike | None = None,
@@ -225,6 +226,9 @@ def train_policy(
     instead (:func:`~.pretrain.pretrain_encoder_on_views`). ``low_dim_noise`` adds Gaussian noise of that standard
     deviation (normalised units) to the low-dim observations of every training sample, so the
     policy does not lean on details of its proprioceptive history that differ at deployment.
+    ``condition_mlp_dim > 0`` puts a two-layer MLP of that width on the global condition before
+    the U-Net's FiLM projections (``policy.global_cond_mlp_dim``, :mod:`.unet`), so the actions
+    can depend on products of observations; 0 is UMI's U-Net.
 
     ``dataset`` may be several datasets (their episodes are pooled, e.g. demonstrations and
     DAgger rounds). Their expert commands are the actions when all have them and
@@ -246,6 +250,8 @@ def train_policy(
                           "(the checkpoint then seeds encoder_from); give steps > 0 to train the U-Net")  # fmt: skip
     if low_dim_noise < 0:
         raise ConfigError(f"low_dim_noise must be >= 0, got {low_dim_noise}")
+    if condition_mlp_dim < 0:
+        raise ConfigError(f"condition_mlp_dim must be >= 0 (0: UMI's U-Net, no MLP), got {condition_mlp_dim}")
     if save_every is not None and save_every < 1:
         raise ConfigError(f"save_every must be a positive number of steps, got {save_every}")
     if size not in SIZES:
@@ -284,7 +290,8 @@ def train_policy(
     if image_obs_horizon < 1 or low_dim_obs_horizon < 1:
         raise ConfigError(f"observation horizons must be >= 1, got {image_obs_horizon} (image), {low_dim_obs_horizon} (low-dim)")
     cfg = fixture_cfg(size, image_size=image, dataset_path=",".join(map(str, paths)), prediction_type=prediction_type,
-                      img_obs_horizon=image_obs_horizon, low_dim_obs_horizon=low_dim_obs_horizon)  # fmt: skip
+                      img_obs_horizon=image_obs_horizon, low_dim_obs_horizon=low_dim_obs_horizon,
+                      global_cond_mlp_dim=condition_mlp_dim)  # fmt: skip
     cfg.training.device, cfg.training.seed, cfg.training.max_train_steps = device, seed, steps
     spec = PolicySpec.from_config(resolve_config(OmegaConf.to_container(cfg, resolve=False)), encoder, source=str(paths[0]))
     torch.manual_seed(seed)

@@ -51,6 +51,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--low-dim-noise", type=float, default=0.0,
                         help="std of Gaussian noise added to the normalised low-dim observations in training (0: none, "
                              "as UMI)")
+    parser.add_argument("--condition-mlp-dim", type=int, default=0,
+                        help="width of a two-layer MLP on the global condition before the U-Net's FiLM layers, so the "
+                             "actions can depend on products of observations (0: none, as UMI)")
     parser.add_argument("--encoder-from", type=Path,
                         help="copy the pre-trained image encoder of this checkpoint (same --size), freeze it and train "
                              "only the U-Net on its cached features (e.g. a DAgger round)")
@@ -93,7 +96,8 @@ def run(args: argparse.Namespace) -> int:
                           encoder_pretrain_objects=args.encoder_pretrain_objects,
                           encoder_pretrain_views=args.encoder_pretrain_views,
                           image_obs_horizon=args.image_obs_horizon, low_dim_obs_horizon=args.low_dim_obs_horizon,
-                          low_dim_noise=args.low_dim_noise, use_commands=args.use_commands,
+                          low_dim_noise=args.low_dim_noise, condition_mlp_dim=args.condition_mlp_dim,
+                          use_commands=args.use_commands,
                           encoder_from=args.encoder_from, init_from=args.init_from,
                           feature_cache=args.feature_cache)  # fmt: skip
     loss = f"final loss {result.losses[-1]:.4f}" if result.losses else "the encoder only (--steps 0)"

@@ -42,6 +42,7 @@ def make_umi_cfg(
     diffusion_step_embed_dim: int = 128,
     kernel_size: int = 5,
     n_groups: int = 8,
+    global_cond_mlp_dim: int = 0,
     num_inference_steps: int = 16,
     use_ema: bool = True,
     transforms: list[dict] | None | str = "umi",
@@ -50,7 +51,9 @@ def make_umi_cfg(
     prediction_type: str = "epsilon",
     **overrides: Any,
 ) -> DictConfig:
-    """A UMI-structured config (see the module docstring); ``overrides`` replace top-level keys."""
+    """A UMI-structured config (see the module docstring); ``overrides`` replace top-level keys.
+    ``global_cond_mlp_dim > 0`` adds ``policy.global_cond_mlp_dim``, this project's condition MLP
+    (:mod:`.unet`); UMI's configs have no such key, and 0 leaves it out."""
     if transforms == "umi":
         transforms = [
             {"type": "RandomCrop", "ratio": 0.95},
@@ -198,5 +201,7 @@ def make_umi_cfg(
             },
         },
     }
+    if global_cond_mlp_dim:
+        cfg["policy"]["global_cond_mlp_dim"] = global_cond_mlp_dim
     cfg.update(overrides)
     return OmegaConf.create(cfg)

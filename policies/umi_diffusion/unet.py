@@ -14,8 +14,16 @@ UMI checkpoint)::
                   cond_encoder.1            Mish -> Linear(cond_dim, 2C): per-channel scale, bias
                   residual_conv             Conv1d(in, out, 1) when in != out
 
+    global_cond_encoder.{0,2}.{weight,bias}            Linear(G, H) -> Mish -> Linear(H, H); only with
+                                                       ``global_cond_mlp_dim = H > 0`` (this project's
+                                                       option, not in Diffusion Policy)
+
 The condition is ``[step embedding (E), global condition]``; each residual block applies
-``scale * h + bias`` (FiLM) after its first conv block. Shapes: sample ``(B, T, action_dim)``
+``scale * h + bias`` (FiLM) after its first conv block. Each block's scale and bias are thus an
+affine function of the Mish of the condition: a product of two observations (say, which side
+of the hand a handle is on and the wrist's yaw) is not among them. ``global_cond_mlp_dim``
+first passes the global condition ``(G,)`` through a two-layer MLP of that width, which can
+form such products; the condition is then ``[step embedding (E), MLP output (H)]``. Shapes: sample ``(B, T, action_dim)``
 -> noise prediction ``(B, T, action_dim)``; ``T`` must be divisible by ``2**(levels-1)``
 (16 for UMI's three levels is).
 
@@ -49,6 +57,17 @@ class UnetConfig:
     kernel_size: int = 5
     n_groups: int = 8
     cond_predict_scale: bool = True
+    #: width H of an MLP on the global condition before the FiLM projections (0: none, as Diffusion Policy)
+    global_cond_mlp_dim: int = 0
+
+    def __post_init__(self) -> None:
+        if self.global_cond_mlp_dim < 0:
+            raise ValueError(f"global_cond_mlp_dim must be >= 0 (0: no MLP), got {self.global_cond_mlp_dim}")
+
+    @property
+    def film_cond_dim(self) -> int:
+        """Width of the condition each FiLM projection reads: step embedding + (MLP output or global condition)."""
+        return self.diffusion_step_embed_dim + (self.global_cond_mlp_dim or self.global_cond_dim)
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -151,7 +170,7 @@ class ConditionalUnet1D(nn.Module):
         self.cfg = cfg
         e = cfg.diffusion_step_embed_dim
         dims = [cfg.input_dim, *cfg.down_dims]
-        cond_dim = e + cfg.global_cond_dim
+        cond_dim = cfg.film_cond_dim
         levels = list(zip(dims[:-1], dims[1:]))
 
         def res(c_in: int, c_out: int) -> ConditionalResidualBlock1D:
@@ -161,6 +180,10 @@ class ConditionalUnet1D(nn.Module):
 
         self.diffusion_step_encoder = nn.Sequential(
             SinusoidalPosEmb(e), nn.Linear(e, 4 * e), nn.Mish(), nn.Linear(4 * e, e)
+        )
+        h = cfg.global_cond_mlp_dim
+        self.global_cond_encoder = (
+            nn.Sequential(nn.Linear(cfg.global_cond_dim, h), nn.Mish(), nn.Linear(h, h)) if h else None
         )
         self.down_modules = nn.ModuleList(
             nn.ModuleList([res(c_in, c_out), res(c_out, c_out),
@@ -208,6 +231,8 @@ class ConditionalUnet1D(nn.Module):
         step then runs only :meth:`denoise_with_film` (about 10 % fewer operations a step)."""
         # the sinusoid is float32 (as UMI's); the step encoder's layers run in the weights' dtype
         embedding = self.diffusion_step_encoder[0](timesteps).to(global_cond.dtype)
+        if self.global_cond_encoder is not None:
+            global_cond = self.global_cond_encoder(global_cond)
         cond = torch.cat([self.diffusion_step_encoder[1:](embedding), global_cond], dim=-1)
         return torch.cat([block.cond_encoder(cond) for block in self.residual_blocks()], dim=-1)
 

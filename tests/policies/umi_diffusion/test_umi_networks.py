@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
+import pytest
 import torch
 import torch.nn.functional as F
+from torch import nn
 
 from policies.umi_diffusion.fixtures import fixture_spec
 from policies.umi_diffusion.model import UmiDiffusionModel, parameter_count
@@ -175,3 +178,52 @@ def test_global_condition_is_cls_per_frame_then_sorted_low_dim_time_major():
     low = torch.cat([obs[n].reshape(1, -1) for n in names], -1)  # (T, d) flattened: time-major
     torch.testing.assert_close(cond[:, 2 * d :], low)
     assert cond.shape[1] == spec.unet.global_cond_dim
+
+
+def test_condition_mlp_sits_before_every_film_projection():
+    cfg = UnetConfig(input_dim=10, global_cond_dim=12, diffusion_step_embed_dim=16, down_dims=(16, 32, 64),
+                     global_cond_mlp_dim=24)  # fmt: skip
+    torch.manual_seed(0)
+    net = ConditionalUnet1D(cfg).eval()
+    sd = net.state_dict()
+    assert tuple(sd["global_cond_encoder.0.weight"].shape) == (24, 12)
+    assert tuple(sd["global_cond_encoder.2.weight"].shape) == (24, 24)
+    assert tuple(sd["mid_modules.0.cond_encoder.1.weight"].shape)[1] == cfg.film_cond_dim == 16 + 24
+    assert "global_cond_encoder.0.weight" not in ConditionalUnet1D(replace(cfg, global_cond_mlp_dim=0)).state_dict()
+    t, g = torch.tensor([5, 5]), torch.randn(2, 12)
+    with torch.no_grad():
+        film = net.film(t, g)
+        # the projections read the MLP's output, not the raw condition
+        embedding = net.diffusion_step_encoder(t)
+        cond = torch.cat([embedding, net.global_cond_encoder(g)], dim=-1)
+        torch.testing.assert_close(film, torch.cat([b.cond_encoder(cond) for b in net.residual_blocks()], dim=-1))
+        net.global_cond_encoder[2].weight.zero_()
+        net.global_cond_encoder[2].bias.zero_()
+        # with the MLP's last layer zeroed the observations no longer reach the U-Net
+        torch.testing.assert_close(net.film(t, g), net.film(t, torch.randn(2, 12)))
+    with pytest.raises(ValueError, match="global_cond_mlp_dim must be >= 0"):
+        UnetConfig(input_dim=10, global_cond_dim=12, global_cond_mlp_dim=-1)
+
+
+def test_condition_mlp_learns_a_product_a_film_projection_cannot():
+    """The cup's turn left is (side of the hand) x (wrist yaw): one FiLM projection, Linear(Mish(c)),
+    fits that product of two condition entries poorly; with the MLP in front it fits it."""
+
+    def fit(with_mlp: bool) -> float:
+        torch.manual_seed(0)
+        project = nn.Sequential(nn.Mish(), nn.Linear(32 if with_mlp else 2, 1))
+        net = nn.Sequential(nn.Linear(2, 32), nn.Mish(), nn.Linear(32, 32), project) if with_mlp else project
+        opt = torch.optim.Adam(net.parameters(), lr=1e-2)
+        gen = torch.Generator().manual_seed(1)
+        for _ in range(600):
+            x = torch.rand(256, 2, generator=gen) * 2 - 1
+            x[:, 0] = torch.sign(x[:, 0])  # the side: -1 or +1
+            loss = F.mse_loss(net(x)[:, 0], x[:, 0] * x[:, 1])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        return float(loss.detach())
+
+    affine, mlp = fit(False), fit(True)
+    assert affine > 0.2  # the product's variance is 1/3: the projection explains little of it
+    assert mlp < 0.01

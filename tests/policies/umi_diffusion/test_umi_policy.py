@@ -323,3 +323,25 @@ def test_initial_sample_replaces_the_noise_and_a_wrong_shape_is_named(tiny_ckpt)
     assert not torch.allclose(a, model.predict_action(obs, torch.Generator().manual_seed(0)))
     with pytest.raises(ConfigError, match=r"initial_sample has shape \(3, 4\).*action_horizon, action_dim"):
         model.predict_action(obs, initial_sample=torch.zeros(3, 4))
+
+
+def test_a_condition_mlp_the_config_and_weights_disagree_on_is_refused(tmp_path, tiny_ckpt):
+    with_mlp = write_fixture_checkpoint(tmp_path / "mlp.ckpt", global_cond_mlp_dim=8)
+    model, spec = load_model(with_mlp)
+    assert spec.unet.global_cond_mlp_dim == 8 and model.model.global_cond_encoder is not None
+    converted, _ = load_model(convert(with_mlp, tmp_path / "conv"))  # the JSON spec keeps the width
+    assert converted.spec.unet.global_cond_mlp_dim == 8
+    for key, value in model.state_dict().items():
+        torch.testing.assert_close(converted.state_dict()[key], value)
+    mlp_weights = read_checkpoint(with_mlp).state_dicts
+    path = write_umi_checkpoint(tmp_path / "no_key.ckpt", fixture_cfg(), mlp_weights)
+    with pytest.raises(CheckpointError, match=r"condition MLP .*8 wide.*no policy.global_cond_mlp_dim: set it to that width"):
+        load_model(path)
+    path = write_umi_checkpoint(tmp_path / "no_mlp.ckpt", fixture_cfg(global_cond_mlp_dim=8),
+                                read_checkpoint(tiny_ckpt).state_dicts)  # fmt: skip
+    with pytest.raises(CheckpointError, match=r"global_cond_mlp_dim = 8, but the weights have no"):
+        load_model(path)
+    path = write_umi_checkpoint(tmp_path / "wide.ckpt", fixture_cfg(global_cond_mlp_dim=8, low_dim_obs_horizon=3),
+                                mlp_weights)  # fmt: skip
+    with pytest.raises(CheckpointError, match=r"condition MLP's first layer is \(8, \d+\).*need \(8, \d+\)"):
+        load_model(path)

@@ -161,3 +161,22 @@ def test_observation_horizons_are_configurable_and_checked(dataset_path, tmp_pat
     assert np.all(np.isfinite(policy.predict(obs).positions))
     with pytest.raises(ConfigError, match="horizons must be >= 1"):
         train_policy(dataset_path, tmp_path / "x.ckpt", steps=1, low_dim_obs_horizon=0, log=None)
+
+
+def test_a_condition_mlp_trains_loads_and_must_match_to_fine_tune(dataset_path, tmp_path):
+    out = tmp_path / "mlp.ckpt"
+    train_policy(dataset_path, out, steps=2, batch_size=2, condition_mlp_dim=8, log=None)
+    policy = UmiDiffusionPolicy(UmiDiffusionOptions(checkpoint=out, augmentation="deterministic"))
+    assert policy.spec.unet.global_cond_mlp_dim == 8
+    assert policy.model.model.global_cond_encoder is not None
+    ds = open_dataset(dataset_path)
+    obs = Observation(0.0, ds.T_task_tcp[0], float(ds.gripper_width[0]),
+                      {"wrist_camera": CameraFrame(0.0, "wrist_camera", ds.images[0])})  # fmt: skip
+    assert np.all(np.isfinite(policy.predict(obs).positions))
+    # fine-tuning keeps the architecture: a different width is named with its option
+    with pytest.raises(ConfigError, match="--condition-mlp-dim"):
+        train_policy(dataset_path, tmp_path / "ft.ckpt", steps=1, batch_size=2, init_from=out, log=None)
+    train_policy(dataset_path, tmp_path / "ft.ckpt", steps=1, batch_size=2, init_from=out, condition_mlp_dim=8,
+                 log=None)  # fmt: skip
+    with pytest.raises(ConfigError, match="condition_mlp_dim must be >= 0"):
+        train_policy(dataset_path, tmp_path / "x.ckpt", steps=1, condition_mlp_dim=-4, log=None)
