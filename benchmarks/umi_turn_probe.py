@@ -16,7 +16,9 @@ Prints the median and 90th percentile of the turn error [deg] per fit, and the a
 held-out median relative to the MLP's on the whole condition, measured in the same run. With
 the expert's default grasp (either side of the hand) the turn left flips with the side, which
 only a nonlinear read-out of image and wrist yaw together gives; with ``cup_grasp =
-"fixed_side"`` demonstrations every frame is on one side.
+"fixed_side"`` demonstrations every frame is on one side. A checkpoint trained with
+``--condition-mlp-dim`` gets one more row: the MLP's output, which is what its FiLM projections
+read, so the affine fit on it is the one that tells whether the U-Net can read the turn off.
 
     python benchmarks/umi_turn_probe.py CKPT DATASET [DATASET ...] [--episodes-per-dataset 110]
 """
@@ -122,8 +124,11 @@ def main() -> None:
     held_episodes = {episodes[k] for k in rng.permutation(len(episodes))[: len(episodes) // 4]}
     held = np.array([g in held_episodes for g in groups])
     n_low = sum(int(np.prod(k.shape)) * k.horizon for k in spec.low_dim_keys)
-    parts = {"whole condition": slice(None), "image features": slice(0, x.shape[1] - n_low),
-             "low-dim observations": slice(x.shape[1] - n_low, None)}  # fmt: skip
+    parts = {"whole condition": x, "image features": x[:, : x.shape[1] - n_low],
+             "low-dim observations": x[:, x.shape[1] - n_low :]}  # fmt: skip
+    if model.model.global_cond_encoder is not None:  # what the FiLM projections read
+        with torch.no_grad():
+            parts["condition MLP output"] = model.model.global_cond_encoder(torch.from_numpy(x)).numpy()
     print(f"{len(x)} frames, {held.sum()} held out; condition {x.shape[1]} wide ({n_low} low-dim); the handle "
           f"on one side of the hand in {np.mean(side > 0):.0%} of them")  # fmt: skip
     reference = None
@@ -133,9 +138,9 @@ def main() -> None:
         if test.sum() < 10 or fit.sum() < 50:
             print(f"{label}: too few frames ({fit.sum()} to fit, {test.sum()} held out)")
             continue
-        for name, cols in parts.items():
-            affine = angle_errors(affine_fit(x[fit][:, cols], y[fit])(x[test][:, cols]), y[test])
-            mlp = angle_errors(probe(x[fit][:, cols], y[fit])(x[test][:, cols]), y[test])
+        for name, features in parts.items():
+            affine = angle_errors(affine_fit(features[fit], y[fit])(features[test]), y[test])
+            mlp = angle_errors(probe(features[fit], y[fit])(features[test]), y[test])
             if reference is None:
                 reference = np.median(mlp)
             print(f"{label:24s} | {name:20s} | affine {np.median(affine):5.1f} deg median, {np.percentile(affine, 90):5.1f} "
