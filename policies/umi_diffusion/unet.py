@@ -23,9 +23,10 @@ The condition is ``[step embedding (E), global condition]``; each residual block
 affine function of the Mish of the condition: a product of two observations (say, which side
 of the hand a handle is on and the wrist's yaw) is not among them. ``global_cond_mlp_dim``
 first passes the global condition ``(G,)`` through a two-layer MLP of that width, which can
-form such products; the condition is then ``[step embedding (E), MLP output (H)]``. Shapes: sample ``(B, T, action_dim)``
--> noise prediction ``(B, T, action_dim)``; ``T`` must be divisible by ``2**(levels-1)``
-(16 for UMI's three levels is).
+form such products; the condition is then ``[step embedding (E), MLP output (H)]``.
+
+Shapes: sample ``(B, T, action_dim)`` -> noise prediction ``(B, T, action_dim)``; ``T`` must be
+divisible by ``2**(levels-1)`` (16 for UMI's three levels is).
 
 Two details kept from the original: the up path has ``levels - 1`` stages, each ending with
 an upsample (so the skip of the first level is never used), and the final ``Conv1dBlock``
