@@ -61,7 +61,8 @@ class Task(ABC):
         return ""
 
     def privileged_state(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, np.ndarray]:
-        """Ground-truth object state in the task frame, for scripted experts."""
+        """Ground-truth object state in the task frame, for scripted experts; an episode's log
+        also records it once at the end (the ``result`` event's ``final_state``)."""
         return {}
 
     def ready_tcp_pose(self) -> np.ndarray | None:

@@ -313,7 +313,8 @@ class Episode:
             )
             if log is not None:
                 log.event(self.clock.now, "result", success=success, termination=termination, unmet=unmet,
-                          position_error=result.position_error, orientation_error=result.orientation_error)
+                          position_error=result.position_error, orientation_error=result.orientation_error,
+                          final_state=p.task.privileged_state(self.model, self.data))
             return result
         finally:
             if log is not None:

@@ -200,7 +200,8 @@ def test_cameras_requested_by_a_policy_are_rendered(resolved):
 
 def test_a_failed_episode_names_the_unmet_success_conditions(tmp_path):
     """Half a second of the scripted cup expert: the cup is not on its saucer yet, and the
-    result, its log and its progress line say which conditions are unmet."""
+    result, its log and its progress line say which conditions are unmet, and the log says
+    where the objects ended."""
     from core.runtime.run import outcome
 
     config = parse_config({
@@ -216,3 +217,15 @@ def test_a_failed_episode_names_the_unmet_success_conditions(tmp_path):
     with open(result.log_path, "rb") as f:
         events = [json.loads(m.data) for _, c, m in make_reader(f).iter_messages(topics=["/events"])]
     assert events[-1]["kind"] == "result" and events[-1]["unmet"] == result.unmet
+    # the objects' final state is in the result event: after half a second of the pick the cup
+    # still stands where the seed's reset put it, and the saucer too
+    fresh = Episode(build_parts(resolve(config, default_registry()), result.seed), EpisodeSettings(seed=result.seed))
+    fresh.reset()
+    at_reset = fresh.parts.task.privileged_state(fresh.model, fresh.data)
+    final = {name: np.array(value) for name, value in events[-1]["final_state"].items()}
+    assert final.keys() == at_reset.keys()
+    for name in ("cup_pose", "saucer_pose"):
+        assert final[name].shape == (4, 4)
+        assert np.linalg.norm(final[name][:3, 3] - at_reset[name][:3, 3]) < 1e-3
+        np.testing.assert_allclose(final[name][:3, :3], at_reset[name][:3, :3], atol=1e-3)
+    assert final["cup_radius"] == pytest.approx(float(at_reset["cup_radius"]))
