@@ -8,7 +8,8 @@ Topics (all stamped with the run clock, ``log_time`` in ns of simulated time):
 * ``/joints`` (``foxglove.JointStates``): positions, velocities, efforts;
 * ``/odometry`` (``foxglove.PoseInFrame``, frame ``task``): ``T_task_base`` as the source gave it;
 * ``/camera/<name>`` (``foxglove.CompressedImage``, JPEG): camera frames;
-* ``/events`` (JSON): safety interventions, holds, episode result.
+* ``/events`` (JSON): safety interventions, holds, episode result (the last event, ``result``,
+  with the task's object state at the end, ``final_state``); :func:`read_events` reads them back.
 
 Each episode owns its own ``foxglove.Context`` (no global state). :meth:`EpisodeLog.close`
 finalises the file; the runtime calls it in a ``finally`` so an episode interrupted by an
@@ -24,6 +25,8 @@ from typing import Any
 
 import cv2
 import numpy as np
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore", DeprecationWarning)
@@ -140,6 +143,17 @@ class EpisodeLog:
         if not self._closed:
             self._closed = True
             self._writer.close()
+
+
+def read_events(path: str | Path) -> list[dict[str, Any]]:
+    """The ``/events`` of an episode log, in time order (JSON objects; arrays come back as
+    nested lists). A file that is not an MCAP log is refused with its path named."""
+    try:
+        with open(path, "rb") as f:
+            return [json.loads(message.data) for _, _, message in make_reader(f).iter_messages(topics=["/events"])]
+    except (McapError, json.JSONDecodeError, UnicodeDecodeError) as error:
+        detail = str(error) or f"{type(error).__name__}, the file ends early"
+        raise ValueError(f"{path} is not a readable episode log (MCAP with JSON /events): {detail}") from None
 
 
 def _jsonable(x: Any) -> Any:

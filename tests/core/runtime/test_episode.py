@@ -12,6 +12,7 @@ from mcap_protobuf.decoder import DecoderFactory
 from core.config import parse_config, resolve
 from core.registry import default_registry
 from core.runtime.episode import Episode, EpisodeSettings
+from core.runtime.mcap_log import read_events
 from core.runtime.run import build_parts, run_episodes
 
 TARGETS = "tasks/reach/assets/reach_square.npz"
@@ -217,6 +218,7 @@ def test_a_failed_episode_names_the_unmet_success_conditions(tmp_path):
     with open(result.log_path, "rb") as f:
         events = [json.loads(m.data) for _, c, m in make_reader(f).iter_messages(topics=["/events"])]
     assert events[-1]["kind"] == "result" and events[-1]["unmet"] == result.unmet
+    assert read_events(result.log_path) == events
     # the objects' final state is in the result event: after half a second of the pick the cup
     # still stands where the seed's reset put it, and the saucer too
     fresh = Episode(build_parts(resolve(config, default_registry()), result.seed), EpisodeSettings(seed=result.seed))
@@ -229,3 +231,14 @@ def test_a_failed_episode_names_the_unmet_success_conditions(tmp_path):
         assert np.linalg.norm(final[name][:3, 3] - at_reset[name][:3, 3]) < 1e-3
         np.testing.assert_allclose(final[name][:3, :3], at_reset[name][:3, :3], atol=1e-3)
     assert final["cup_radius"] == pytest.approx(float(at_reset["cup_radius"]))
+
+
+def test_reading_events_of_a_broken_log_names_the_file(resolved, tmp_path):
+    log = run_episodes(resolved, episodes=1, output_dir=tmp_path).results[0].log_path
+    whole = open(log, "rb").read()
+    assert read_events(log)[-1]["kind"] == "result"
+    for name, payload in [("garbage.mcap", b"not an episode log" * 4), ("truncated.mcap", whole[: len(whole) - 10])]:
+        broken = tmp_path / name
+        broken.write_bytes(payload)
+        with pytest.raises(ValueError, match=f"{name} is not a readable episode log"):
+            read_events(broken)
