@@ -12,9 +12,11 @@ does that from the policy's own commands and the robot's proprioception alone (n
   stopped on something; closing on nothing is not a grasp);
 * **released**: after a grasp, the commanded width is at least ``open_above_m``; the TCP's
   height (task z) there is remembered; a new grasp before the withdrawal starts over;
-* **done**: after a release, the measured TCP is ``withdraw_m`` or more above that height.
-  From then on every prediction holds the TCP pose observed at that moment, with the fingers at
-  the commanded open width, for the rest of the episode; the policy is no longer run.
+* **done**: after a release, the measured TCP is ``withdraw_m`` or more above that height,
+  whatever the prediction made there commands (a policy going back to re-grasp closes the
+  fingers while still up there). From then on every prediction holds the TCP pose observed at
+  that moment, with the fingers at the open width commanded at the release, for the rest of
+  the episode; the policy is no longer run.
 
 It suits a task that ends with one put-down. A policy that puts the object down on the way
 (to re-grasp it turned, say) and withdraws as far in between would be held there: set
@@ -54,6 +56,8 @@ class HoldAfterRelease(PolicyWrapper):
         self.phase = "free"
         #: task z [m] of the TCP where the policy let go (None before a release)
         self.release_height_m: float | None = None
+        #: the open width [m] the policy commanded there, which the hold keeps
+        self.release_width_m = self.open_above_m
         #: the hold once done: (T_task_tcp (4, 4), gripper width [m])
         self.hold: tuple[np.ndarray, float] | None = None
         #: when the hold began [s on the run's clock]; None: not (yet)
@@ -79,16 +83,18 @@ class HoldAfterRelease(PolicyWrapper):
         width_now = float(traj.sample(obs.t)[2])
         height = float(obs.T_task_tcp[2, 3])
         closed = width_now <= self.closed_below_m
+        # the withdrawal is measured first: once the TCP is up there, a new chunk that closes
+        # the fingers again (to go back for the object) does not undo it
+        if self.phase == "released" and height >= self.release_height_m + self.withdraw_m:
+            self.phase, self.done_at = "done", obs.t
+            self.hold = (obs.T_task_tcp.copy(), self.release_width_m)
+            return self._held(obs)
         if closed and obs.gripper_width >= self.object_width_m:
             self.phase, self.release_height_m = "grasped", None
         elif self.phase == "grasped" and width_now >= self.open_above_m:
-            self.phase, self.release_height_m = "released", height
+            self.phase, self.release_height_m, self.release_width_m = "released", height, width_now
         elif self.phase == "released" and closed:
             self.phase, self.release_height_m = "free", None
-        elif self.phase == "released" and height >= self.release_height_m + self.withdraw_m:
-            self.phase, self.done_at = "done", obs.t
-            self.hold = (obs.T_task_tcp.copy(), width_now)
-            return self._held(obs)
         return traj
 
     def _held(self, obs: Observation) -> Trajectory:

@@ -65,6 +65,18 @@ def test_a_release_then_a_withdrawal_holds_the_pose_of_that_moment_with_the_fing
     assert "observe" not in inner.calls
 
 
+def test_a_withdrawal_holds_even_when_that_prediction_closes_the_fingers_again():
+    """The policy let go at 3 cm, rose, and the chunk predicted 5 cm up closes the fingers to
+    go back for the cup: the TCP is withdrawn, so it holds there, fingers open as released."""
+    inner = _Widths([CLOSED, CLOSED, 0.08, OPEN, CLOSED, CLOSED])
+    policy = HoldAfterRelease(inner, withdraw_m=0.04)
+    trajs = _run(policy, [(0.02, CUP), (0.05, CUP), (0.03, CUP), (0.05, 0.08), (0.075, OPEN), (0.04, OPEN)])
+    assert policy.phase == "done" and policy.done_at == pytest.approx(0.4 * 4)
+    assert inner.calls.count("predict") == 5
+    for traj in trajs[4:]:
+        assert len(traj) == 1 and traj.positions[0] == pytest.approx([0.1, -0.05, 0.075]) and traj.gripper[0] == 0.08
+
+
 def test_closing_on_nothing_is_not_a_grasp():
     policy = HoldAfterRelease(_Widths([CLOSED, OPEN, OPEN, OPEN]), withdraw_m=0.04)
     _run(policy, [(0.02, 0.001), (0.02, 0.0), (0.06, OPEN), (0.12, OPEN)])
