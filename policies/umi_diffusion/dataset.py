@@ -55,6 +55,7 @@ from numcodecs import Blosc
 from core import geometry as geo
 from core.errors import CheckpointError
 from policies.umi_diffusion.action import encode_actions
+from policies.umi_diffusion.frames import DiskFrames
 from policies.umi_diffusion.observation import low_dim_obs, prepare_image
 from policies.umi_diffusion.spec import ObsKey, PolicySpec
 
@@ -196,7 +197,8 @@ class UmiDataset:
     """The arrays of a UMI-layout dataset, loaded into memory (``open_dataset``)."""
 
     episode_ends: np.ndarray
-    images: np.ndarray
+    #: ``(N, H, W, 3)`` uint8 camera frames, in memory or read on demand (``DiskFrames``)
+    images: np.ndarray | DiskFrames
     T_task_tcp: np.ndarray
     gripper_width: np.ndarray
     T_task_start: np.ndarray
@@ -279,14 +281,20 @@ def open_dataset(path: str | os.PathLike, images: bool = True) -> UmiDataset:
     return out
 
 
-def open_datasets(paths: Sequence[str | os.PathLike], images: bool = True) -> UmiDataset:
+def open_datasets(paths: Sequence[str | os.PathLike], images: bool | str = True) -> UmiDataset:
     """The datasets at ``paths`` as one (:func:`concatenate` of :func:`open_dataset`), each camera
     frame read once, straight into the one image array: memory peaks at the frames' total
-    (12.8 GB for 465,000 frames of 96 px), where concatenating loaded datasets needs twice that."""
+    (12.8 GB for 465,000 frames of 96 px), where concatenating loaded datasets needs twice that.
+    ``images="disk"``: the frames stay on disk and are read when indexed
+    (:class:`~policies.umi_diffusion.frames.DiskFrames`), for a training that reads each
+    episode's frames once."""
     paths = [Path(p) for p in paths]
     parts = [open_dataset(p, images=False) for p in paths]
     ds = concatenate(parts)
     if not images:
+        return ds
+    if images == "disk":
+        ds.images = DiskFrames([_open_store(p) for p in paths], paths)
         return ds
     frames: np.ndarray | None = None
     at = 0

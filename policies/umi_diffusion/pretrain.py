@@ -319,10 +319,11 @@ def cached_features(model: UmiDiffusionModel, ds: UmiDataset, device: torch.devi
         chunks: list[torch.Tensor] = []
         t0, computed, reused, reported = time.perf_counter(), 0, 0, 0
         for start, stop in zip(ds.episode_starts(), ds.episode_ends):
-            episode = None if cache is None else episode_digest(ds.images[start:stop])
+            frames = ds.images[start:stop]  # (read once: they may be read from disk)
+            episode = None if cache is None else episode_digest(frames)
             features = None if cache is None else cache.load(digest, episode, int(stop - start))
             if features is None:
-                features = _encode_frames(model, key, ds.images[start:stop], transform, device)
+                features = _encode_frames(model, key, frames, transform, device)
                 computed += int(stop - start)
                 if cache is not None and features.dtype == torch.float32:
                     cache.store(digest, episode, features)

@@ -241,8 +241,10 @@ def train_policy(
     trains on its cached features (e.g. one more DAgger round without the earlier rounds' data).
     ``feature_cache`` (a directory, :mod:`.feature_cache`) keeps the frozen encoder's features
     of every episode on disk and reads back those an earlier training with the same encoder
-    computed. ``steps = 0`` with ``encoder_pretrain_steps`` is the encoder-only mode: the checkpoint holds
-    the pre-trained encoder and an untrained U-Net, to be probed or to seed ``encoder_from``."""
+    computed. With ``encoder_from`` or ``init_from`` the camera frames are not held in memory:
+    each episode's are read from disk once, for its features. ``steps = 0`` with
+    ``encoder_pretrain_steps`` is the encoder-only mode: the checkpoint holds the pre-trained
+    encoder and an untrained U-Net, to be probed or to seed ``encoder_from``."""
     if steps < 0:
         raise ConfigError(f"steps must be >= 0, got {steps}")
     if steps == 0 and not encoder_pretrain_steps:
@@ -275,7 +277,9 @@ def train_policy(
                           "encoder_pretrain_objects too")  # fmt: skip
     t0 = time.perf_counter()
     paths = [dataset] if isinstance(dataset, (str, os.PathLike)) else list(dataset)
-    ds = open_datasets(paths)
+    # a frozen encoder reads each episode's frames once, for its features: they stay on disk
+    frozen_only = steps and not encoder_pretrain_steps and (encoder_from is not None or init_from is not None)
+    ds = open_datasets(paths, images="disk" if frozen_only else True)
     if not use_commands:
         ds = replace(ds, commanded_T_task_tcp=None, commanded_gripper_width=None)
     if log is not None:

@@ -110,6 +110,38 @@ def test_open_datasets_equals_concatenating_the_loaded_ones(tmp_path, monkeypatc
         open_datasets([paths[0], tmp_path / "missing.zarr"])
 
 
+def test_frames_left_on_disk_read_as_the_loaded_ones(tmp_path):
+    rng = np.random.default_rng(1)
+    paths = []
+    for name, n in (("a", 25), ("b", 7), ("c", 13)):
+        ep = _episode(n=n, offset=0.01 * n)
+        ep["camera0_rgb"] = rng.integers(0, 256, ep["camera0_rgb"].shape, dtype=np.uint8)
+        paths.append(write_episodes(tmp_path / f"{name}.zarr", [ep]))
+    want = open_datasets(paths)
+    disk = open_datasets(paths, images="disk")
+    frames = disk.images
+    assert not isinstance(frames, np.ndarray) and frames.shape == want.images.shape and len(frames) == 45
+    assert frames.dtype == np.uint8
+    np.testing.assert_array_equal(disk.T_task_tcp, want.T_task_tcp)
+    for index in (0, 24, 25, 31, 32, 44, -1, -45):
+        np.testing.assert_array_equal(frames[index], want.images[index])
+    for sl in (slice(0, 45), slice(20, 35), slice(25, 32), slice(30, 30), slice(40, None), slice(3, 44, 5)):
+        np.testing.assert_array_equal(frames[sl], want.images[sl])
+    picks = np.array([44, 0, 26, 26, 31])
+    np.testing.assert_array_equal(frames[picks], want.images[picks])
+    np.testing.assert_array_equal(np.asarray(frames), want.images)
+    with pytest.raises(IndexError, match="frame 45 out of range for 45 frames"):
+        frames[45]
+    with pytest.raises(TypeError, match="1-D integer array"):
+        frames[np.array([0.5])]
+    ep = _episode(n=5)
+    ep["camera0_rgb"] = np.zeros((5, 16, 16, 3), np.uint8)
+    other = write_episodes(tmp_path / "other.zarr", [ep])
+    with pytest.raises(CheckpointError, match="different image shapes"):
+        open_datasets([paths[0], other], images="disk")
+    frames.close()
+
+
 class _Expert(TrajectoryPolicy):
     observation_spec = ObservationSpec(privileged=True)
 
