@@ -33,7 +33,7 @@ from core.values import Observation
 from policies.scripted.behaviour import Behaviour, tcp_in
 from policies.scripted.plan import Plan
 from policies.scripted.poses import tcp_down
-from tasks.cup_rearrangement.scene import handle_yaw
+from tasks.cup_rearrangement.scene import handle_error, handle_yaw
 
 OPEN_M = 0.085
 CLOSED_M = 0.0
@@ -196,7 +196,7 @@ class CupBehaviour(Behaviour):
         tilt = np.arccos(np.clip(cup[2, 2], -1.0, 1.0))
         return bool(
             np.linalg.norm(cup[:2, 3] - saucer[:2, 3]) < DONE_CENTRE_M
-            and abs(geo.wrap_angle(handle_yaw(cup[:3, :3]) - np.pi / 2)) < DONE_HANDLE_RAD
+            and abs(handle_error(cup[:3, :3])) < DONE_HANDLE_RAD
             and tilt < DONE_TILT_RAD
         )
 

@@ -24,16 +24,15 @@ import numpy as np
 
 from core import geometry as geo
 from tasks.cup_rearrangement.config import CupRearrangementOptions
-from tasks.cup_rearrangement.scene import handle_yaw
-from tasks.cup_rearrangement.task import HANDLE_TARGET_YAW
+from tasks.cup_rearrangement.scene import handle_error
 
 #: the failure kinds, in the order they are checked
 FAILURE_KINDS = ("tipped", "off centre", "handle wrong way", "handle off", "not let go")
 
 
 def handle_error_deg(T_task_cup: np.ndarray) -> float:
-    """Signed angle [deg] from the task's +y to the handle's direction, in (-180, 180]."""
-    return float(np.degrees(geo.wrap_angle(handle_yaw(np.asarray(T_task_cup)[:3, :3]) - HANDLE_TARGET_YAW)))
+    """Signed angle [deg] from the task's +y to the handle's direction, in [-180, 180)."""
+    return float(np.degrees(handle_error(np.asarray(T_task_cup)[:3, :3])))
 
 
 def failure_kind(final_state: Mapping[str, np.ndarray], options: CupRearrangementOptions | None = None) -> str:

@@ -128,6 +128,15 @@ def handle_yaw(R_task_cup: np.ndarray) -> float:
     return float(np.arctan2(y[1], y[0]))
 
 
+#: the handle's target direction in the task frame [rad] (+y, the robot's left)
+HANDLE_TARGET_YAW = np.pi / 2
+
+
+def handle_error(R_task_cup: np.ndarray) -> float:
+    """Signed angle [rad] from the handle's target direction (task +y) to the handle's, in [-pi, pi)."""
+    return float(geo.wrap_angle(handle_yaw(R_task_cup) - HANDLE_TARGET_YAW))
+
+
 def cup_transform(x: float, y: float, handle_yaw_rad: float, z: float = 0.0) -> np.ndarray:
     """``T_task_cup`` of an upright cup whose handle points along ``handle_yaw_rad``."""
     return geo.make_transform(geo.yaw_rotation(handle_yaw_rad - np.pi / 2), np.array([x, y, z]))

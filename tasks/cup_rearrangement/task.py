@@ -59,8 +59,8 @@ FIXED_MOUNT_X = -0.5
 LEGGED_STANDOFF = 0.13
 #: an object lower than this below the table top has fallen off [m]
 FALLEN_Z = -0.05
-#: the handle's target direction in the task frame [rad] (+y)
-HANDLE_TARGET_YAW = np.pi / 2
+#: the handle's target direction in the task frame [rad] (+y; defined in the scene module)
+HANDLE_TARGET_YAW = sc.HANDLE_TARGET_YAW
 
 
 class CupRearrangementTask(Task):
@@ -170,7 +170,7 @@ class CupRearrangementTask(Task):
             unmet.append("cup held by the robot")
         if np.linalg.norm(free_velocity(model, data, sc.CUP_JOINT)[:3]) > o.max_rest_speed_m_s:
             unmet.append("cup moving")
-        if abs(geo.wrap_angle(sc.handle_yaw(T_cup[:3, :3]) - HANDLE_TARGET_YAW)) > np.radians(o.handle_tolerance_deg):
+        if abs(sc.handle_error(T_cup[:3, :3])) > np.radians(o.handle_tolerance_deg):
             unmet.append("handle not to the left")
         return unmet
 
