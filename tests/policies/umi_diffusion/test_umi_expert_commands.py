@@ -85,13 +85,19 @@ def test_concatenation_offsets_episodes_and_drops_commands_unless_all_have_them(
     assert abc.commanded_T_task_tcp is None and list(abc.episode_ends) == [40, 70, 90, 100]
 
 
-def test_open_datasets_equals_concatenating_the_loaded_ones(tmp_path, monkeypatch):
-    rng = np.random.default_rng(0)
+def _three_datasets(tmp_path, seed: int) -> list:
+    """Datasets of 25, 7 and 13 frames with random images: 45 frames, boundaries at 25 and 32."""
+    rng = np.random.default_rng(seed)
     paths = []
     for name, n in (("a", 25), ("b", 7), ("c", 13)):
         ep = _episode(n=n, offset=0.01 * n)
         ep["camera0_rgb"] = rng.integers(0, 256, ep["camera0_rgb"].shape, dtype=np.uint8)
         paths.append(write_episodes(tmp_path / f"{name}.zarr", [ep]))
+    return paths
+
+
+def test_open_datasets_equals_concatenating_the_loaded_ones(tmp_path, monkeypatch):
+    paths = _three_datasets(tmp_path, seed=0)
     # frames are copied in slices smaller than a dataset, so the slice bookkeeping is exercised
     monkeypatch.setattr("policies.umi_diffusion.dataset.IMAGE_READ_FRAMES", 4)
     one = open_datasets(paths)
@@ -111,12 +117,7 @@ def test_open_datasets_equals_concatenating_the_loaded_ones(tmp_path, monkeypatc
 
 
 def test_frames_left_on_disk_read_as_the_loaded_ones(tmp_path):
-    rng = np.random.default_rng(1)
-    paths = []
-    for name, n in (("a", 25), ("b", 7), ("c", 13)):
-        ep = _episode(n=n, offset=0.01 * n)
-        ep["camera0_rgb"] = rng.integers(0, 256, ep["camera0_rgb"].shape, dtype=np.uint8)
-        paths.append(write_episodes(tmp_path / f"{name}.zarr", [ep]))
+    paths = _three_datasets(tmp_path, seed=1)
     want = open_datasets(paths)
     disk = open_datasets(paths, images="disk")
     frames = disk.images
