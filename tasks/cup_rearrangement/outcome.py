@@ -1,7 +1,8 @@
 """How a cup episode ended, read from the objects' final state (an episode log's ``final_state``).
 
 The task's success is all-or-nothing (:meth:`~tasks.cup_rearrangement.task.CupRearrangementTask.unmet_conditions`);
-this module sorts the episodes that failed by what went wrong, checked in this order:
+this module holds its pose conditions (``is_upright``, ``is_centred``, ``is_handle_left``, which
+the task checks too) and sorts the episodes that failed by what went wrong, in this order:
 
 * ``tipped``: the cup's axis beyond ``tilt_tolerance_deg`` of vertical (on its side, or
   tilted in the hand);
@@ -35,6 +36,21 @@ def handle_error_deg(T_task_cup: np.ndarray) -> float:
     return float(np.degrees(handle_error(np.asarray(T_task_cup)[:3, :3])))
 
 
+def is_upright(T_task_cup: np.ndarray, o: CupRearrangementOptions) -> bool:
+    """The cup's axis within ``tilt_tolerance_deg`` of vertical (a success condition)."""
+    return geo.tilt_angle(T_task_cup[:3, :3]) <= np.radians(o.tilt_tolerance_deg)
+
+
+def is_centred(T_task_cup: np.ndarray, T_task_saucer: np.ndarray, o: CupRearrangementOptions) -> bool:
+    """Cup and saucer centres within ``centre_tolerance_m`` horizontally (a success condition)."""
+    return np.linalg.norm(T_task_cup[:2, 3] - T_task_saucer[:2, 3]) <= o.centre_tolerance_m
+
+
+def is_handle_left(T_task_cup: np.ndarray, o: CupRearrangementOptions) -> bool:
+    """The handle within ``handle_tolerance_deg`` of the task's +y (a success condition)."""
+    return abs(handle_error(T_task_cup[:3, :3])) <= np.radians(o.handle_tolerance_deg)
+
+
 def failure_kind(final_state: Mapping[str, np.ndarray], options: CupRearrangementOptions | None = None) -> str:
     """The first of :data:`FAILURE_KINDS` the final state shows; ``final_state`` needs
     ``cup_pose`` and ``saucer_pose``. Only meaningful for an episode that failed: a state
@@ -50,13 +66,10 @@ def failure_kind(final_state: Mapping[str, np.ndarray], options: CupRearrangemen
         ) from None
     if T_cup.shape != (4, 4) or T_saucer.shape != (4, 4):
         raise ValueError(f"cup_pose and saucer_pose must be (4, 4) transforms, got {T_cup.shape} and {T_saucer.shape}")
-    if geo.tilt_angle(T_cup[:3, :3]) > np.radians(o.tilt_tolerance_deg):
+    if not is_upright(T_cup, o):
         return "tipped"
-    if np.linalg.norm(T_cup[:2, 3] - T_saucer[:2, 3]) > o.centre_tolerance_m:
+    if not is_centred(T_cup, T_saucer, o):
         return "off centre"
-    error = abs(handle_error_deg(T_cup))
-    if error > 90.0:
-        return "handle wrong way"
-    if error > o.handle_tolerance_deg:
-        return "handle off"
+    if not is_handle_left(T_cup, o):
+        return "handle wrong way" if abs(handle_error_deg(T_cup)) > 90.0 else "handle off"
     return "not let go"

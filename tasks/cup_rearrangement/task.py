@@ -35,6 +35,7 @@ from core.registry import BuildContext
 from core.umi import R_TCP_DOWN
 from tasks.cup_rearrangement import scene as sc
 from tasks.cup_rearrangement.config import CupRearrangementOptions
+from tasks.cup_rearrangement.outcome import is_centred, is_handle_left, is_upright
 from tasks.decoys import draw_decoys
 from tasks.objects import (
     body_geoms,
@@ -156,9 +157,9 @@ class CupRearrangementTask(Task):
         ids = self._cache(model)
         T_cup, T_saucer = self._poses(model, data)
         unmet = []
-        if geo.tilt_angle(T_cup[:3, :3]) > np.radians(o.tilt_tolerance_deg):
+        if not is_upright(T_cup, o):
             unmet.append("cup not upright")
-        if np.linalg.norm(T_cup[:2, 3] - T_saucer[:2, 3]) > o.centre_tolerance_m:
+        if not is_centred(T_cup, T_saucer, o):
             unmet.append("cup not centred on the saucer")
         saucer_top = geo.transform_points(T_saucer, np.array([0.0, 0.0, sc.SAUCER_THICKNESS]))
         if abs(T_cup[2, 3] - saucer_top[2]) > o.rest_height_tolerance_m:
@@ -170,7 +171,7 @@ class CupRearrangementTask(Task):
             unmet.append("cup held by the robot")
         if np.linalg.norm(free_velocity(model, data, sc.CUP_JOINT)[:3]) > o.max_rest_speed_m_s:
             unmet.append("cup moving")
-        if abs(sc.handle_error(T_cup[:3, :3])) > np.radians(o.handle_tolerance_deg):
+        if not is_handle_left(T_cup, o):
             unmet.append("handle not to the left")
         return unmet
 
