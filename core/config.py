@@ -86,8 +86,8 @@ class RunSection(BaseModel):
         "hand-held demonstrations, run on a robot that starts elsewhere; see core.runtime.ready_pose)"
     )
     hold_after_release_m: float | None = Field(
-        None, gt=0, description="once the policy has closed the fingers on an object, put it down, opened them and "
-        "withdrawn this far above where it let go [m], hold the TCP there for the rest of the episode (a pick-and-place is done; "
+        None, gt=0, description="once the policy has closed the fingers on an object, opened them and withdrawn this far "
+        "above where it let go [m], hold the TCP there for the rest of the episode (a pick-and-place is done; "
         "core.runtime.hold_after_release); unset: the policy runs to the time limit"
     )
     tcp_response_of: str | None = Field(

@@ -7,16 +7,11 @@ demonstrator judged wrong. So it sometimes goes down again and re-grasps a cup i
 An operator would stop the robot once it has let go and withdrawn; :class:`HoldAfterRelease`
 does that from the policy's own commands and the robot's proprioception alone (no task state):
 
-* **grasped**: the width the policy commands is at most ``closed_below_m`` at two predictions
-  in a row, and the measured width is at least ``object_width_m`` and moved by at most
-  ``steady_m`` between them (the fingers stopped on something). At the instant of a close
-  command the fingers are still open, so one prediction is not enough; closing on nothing
-  ends near zero and is not a grasp either;
-* **released**: after a grasp, the commanded width is at least ``open_above_m`` with the TCP
-  at least ``lowered_m`` below the highest point it reached since the grasp (the object was
-  put down); the TCP's height (task z) there is remembered. Opening on the way up or at the
-  top lets the object fall rather than puts it down: that is not a release, the policy goes
-  on (and goes back for it). A new grasp before the withdrawal starts over;
+* **grasped**: the width the policy commands at the observation's time is at most
+  ``closed_below_m`` while the measured width is at least ``object_width_m`` (the fingers
+  stopped on something; closing on nothing is not a grasp);
+* **released**: after a grasp, the commanded width is at least ``open_above_m``; the TCP's
+  height (task z) there is remembered; a new grasp before the withdrawal starts over;
 * **done**: after a release, the measured TCP is ``withdraw_m`` or more above that height,
   whatever the prediction made there commands (a policy going back to re-grasp closes the
   fingers while still up there). From then on every prediction holds the TCP pose observed at
@@ -45,28 +40,20 @@ class HoldAfterRelease(PolicyWrapper):
     """``inner`` until it has released an object and withdrawn, then a hold (module docstring)."""
 
     def __init__(self, inner: TrajectoryPolicy, withdraw_m: float, closed_below_m: float = 0.02,
-                 open_above_m: float = 0.07, object_width_m: float = 0.01, steady_m: float = 0.003,
-                 lowered_m: float = 0.02) -> None:  # fmt: skip
+                 open_above_m: float = 0.07, object_width_m: float = 0.01) -> None:  # fmt: skip
         super().__init__(inner)
         if withdraw_m <= 0:
             raise ConfigError(f"[run] hold_after_release_m must be positive [m], got {withdraw_m}")
         if not 0 <= closed_below_m < open_above_m:
             raise ConfigError("hold after release: need 0 <= closed_below_m < open_above_m, got "
                               f"{closed_below_m} and {open_above_m}")  # fmt: skip
-        if steady_m < 0 or lowered_m < 0:
-            raise ConfigError(f"hold after release: steady_m and lowered_m must be >= 0 [m], got {steady_m} and "
-                              f"{lowered_m}")  # fmt: skip
-        self.withdraw_m, self.steady_m, self.lowered_m = withdraw_m, steady_m, lowered_m
+        self.withdraw_m = withdraw_m
         self.closed_below_m, self.open_above_m, self.object_width_m = closed_below_m, open_above_m, object_width_m
         self._clear_state()
 
     def _clear_state(self) -> None:
         #: "free" (no object held), "grasped", "released" or "done"
         self.phase = "free"
-        #: the measured width [m] at the previous prediction if that one commanded closed, else None
-        self._closed_width_before: float | None = None
-        #: the highest task z [m] of the TCP at a prediction since the grasp (None when not grasped)
-        self.peak_height_m: float | None = None
         #: task z [m] of the TCP where the policy let go (None before a release)
         self.release_height_m: float | None = None
         #: the open width [m] the policy commanded there, which the hold keeps
@@ -102,19 +89,10 @@ class HoldAfterRelease(PolicyWrapper):
             self.phase, self.done_at = "done", obs.t
             self.hold = (obs.T_task_tcp.copy(), self.release_width_m)
             return self._held(obs)
-        steady = self._closed_width_before is not None and abs(obs.gripper_width - self._closed_width_before) <= self.steady_m
-        self._closed_width_before = obs.gripper_width if closed else None
-        if self.phase == "grasped":
-            self.peak_height_m = max(self.peak_height_m, height)
-        if closed and steady and obs.gripper_width >= self.object_width_m:
-            if self.phase != "grasped":
-                self.phase, self.release_height_m, self.peak_height_m = "grasped", None, height
+        if closed and obs.gripper_width >= self.object_width_m:
+            self.phase, self.release_height_m = "grasped", None
         elif self.phase == "grasped" and width_now >= self.open_above_m:
-            put_down = height <= self.peak_height_m - self.lowered_m
-            # opened on the way up or at the top, the object fell: the policy goes back for it
-            self.phase, self.peak_height_m = ("released" if put_down else "free"), None
-            if put_down:
-                self.release_height_m, self.release_width_m = height, width_now
+            self.phase, self.release_height_m, self.release_width_m = "released", height, width_now
         elif self.phase == "released" and closed:
             self.phase, self.release_height_m = "free", None
         return traj

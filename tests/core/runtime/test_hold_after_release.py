@@ -49,88 +49,62 @@ def _run(policy: HoldAfterRelease, steps: list[tuple[float, float]]) -> list[Tra
 
 
 def test_a_release_then_a_withdrawal_holds_the_pose_of_that_moment_with_the_fingers_open():
-    inner = _Widths([OPEN, CLOSED, CLOSED, CLOSED, CLOSED, OPEN, OPEN, OPEN, CLOSED, CLOSED])
+    inner = _Widths([OPEN, CLOSED, CLOSED, OPEN, OPEN, OPEN, CLOSED, CLOSED])
     policy = HoldAfterRelease(inner, withdraw_m=0.04)
-    trajs = _run(policy, [(0.10, OPEN), (0.02, 0.07), (0.02, CUP), (0.05, CUP), (0.08, CUP), (0.03, CUP),
-                          (0.05, OPEN), (0.08, OPEN), (0.02, OPEN), (0.01, OPEN)])  # fmt: skip
-    assert policy.phase == "done" and policy.done_at == pytest.approx(0.4 * 7)
+    trajs = _run(policy, [(0.10, OPEN), (0.02, 0.07), (0.05, CUP), (0.03, CUP), (0.05, OPEN), (0.08, OPEN),
+                          (0.02, OPEN), (0.01, OPEN)])  # fmt: skip
+    assert policy.phase == "done" and policy.done_at == pytest.approx(0.4 * 5)
     assert policy.finished_at == policy.done_at and ReadyPoseFirst(policy, READY).finished_at == policy.done_at
     assert policy.release_height_m == pytest.approx(0.03)  # where the command opened
-    assert inner.calls.count("predict") == 8  # not run once done
-    held = trajs[7:]
+    assert inner.calls.count("predict") == 6  # not run once done
+    held = trajs[5:]
     for k, traj in enumerate(held):
-        assert len(traj) == 1 and traj.times[0] == pytest.approx(0.4 * (7 + k))
+        assert len(traj) == 1 and traj.times[0] == pytest.approx(0.4 * (5 + k))
         assert traj.positions[0] == pytest.approx([0.1, -0.05, 0.08]) and traj.gripper[0] == OPEN
-    policy.observe(_obs(4.1, 0.08, OPEN))
+    policy.observe(_obs(3.3, 0.08, OPEN))
     assert "observe" not in inner.calls
 
 
 def test_a_withdrawal_holds_even_when_that_prediction_closes_the_fingers_again():
-    """The policy let go at 3 cm, rose, and the chunk predicted 7.5 cm up closes the fingers to
+    """The policy let go at 3 cm, rose, and the chunk predicted 5 cm up closes the fingers to
     go back for the cup: the TCP is withdrawn, so it holds there, fingers open as released."""
-    inner = _Widths([CLOSED, CLOSED, CLOSED, 0.08, OPEN, CLOSED, CLOSED])
+    inner = _Widths([CLOSED, CLOSED, 0.08, OPEN, CLOSED, CLOSED])
     policy = HoldAfterRelease(inner, withdraw_m=0.04)
-    trajs = _run(policy, [(0.02, CUP), (0.02, CUP), (0.07, CUP), (0.03, CUP), (0.05, 0.08), (0.075, OPEN),
-                          (0.04, OPEN)])  # fmt: skip
-    assert policy.phase == "done" and policy.done_at == pytest.approx(0.4 * 5)
-    assert inner.calls.count("predict") == 6
-    for traj in trajs[5:]:
+    trajs = _run(policy, [(0.02, CUP), (0.05, CUP), (0.03, CUP), (0.05, 0.08), (0.075, OPEN), (0.04, OPEN)])
+    assert policy.phase == "done" and policy.done_at == pytest.approx(0.4 * 4)
+    assert inner.calls.count("predict") == 5
+    for traj in trajs[4:]:
         assert len(traj) == 1 and traj.positions[0] == pytest.approx([0.1, -0.05, 0.075]) and traj.gripper[0] == 0.08
 
 
-@pytest.mark.parametrize("closing", [[OPEN, 0.001, 0.0], [OPEN, 0.05, 0.01, 0.0, 0.0]],
-                         ids=["fast", "slow, still closing one prediction later"])  # fmt: skip
-def test_closing_on_nothing_is_not_a_grasp(closing):
-    """At the close command the fingers are still open (wider than any object): not yet a grasp."""
-    policy = HoldAfterRelease(_Widths([CLOSED] * len(closing) + [OPEN, OPEN, OPEN]), withdraw_m=0.04)
-    _run(policy, [(0.06, w) for w in closing] + [(0.02, 0.0), (0.06, OPEN), (0.12, OPEN)])
+def test_closing_on_nothing_is_not_a_grasp():
+    policy = HoldAfterRelease(_Widths([CLOSED, OPEN, OPEN, OPEN]), withdraw_m=0.04)
+    _run(policy, [(0.02, 0.001), (0.02, 0.0), (0.06, OPEN), (0.12, OPEN)])
     assert policy.phase == "free" and policy.done_at is None
 
 
-def test_letting_go_on_the_way_up_is_not_a_release_and_the_policy_goes_back_for_the_object():
-    """The cup slips out while lifted (opened at 8.7 cm, still rising): the policy is not held
-    up there; it re-grasps the fallen cup, carries it, puts it down, withdraws, and is held."""
-    inner = _Widths([CLOSED, CLOSED, CLOSED, OPEN, OPEN, OPEN, CLOSED, CLOSED, CLOSED, CLOSED, OPEN, OPEN])
-    policy = HoldAfterRelease(inner, withdraw_m=0.04)
-    _run(policy, [(0.02, CUP), (0.02, CUP), (0.05, CUP), (0.087, CUP), (0.135, 0.08), (0.16, OPEN)])
-    assert policy.phase == "free" and policy.done_at is None and policy.release_height_m is None
-    _run(policy, [(0.01, OPEN), (0.01, CUP), (0.01, CUP), (0.10, CUP), (0.03, CUP), (0.08, OPEN)])
-    assert policy.phase == "done" and policy.release_height_m == pytest.approx(0.03)
-    assert inner.calls.count("predict") == 12
-
-
 def test_a_regrasp_before_the_withdrawal_starts_over():
-    widths = [CLOSED, CLOSED, OPEN, CLOSED, CLOSED, CLOSED, CLOSED, OPEN, OPEN, OPEN]
+    widths = [CLOSED, OPEN, CLOSED, CLOSED, OPEN, OPEN, OPEN]
     policy = HoldAfterRelease(_Widths(widths), withdraw_m=0.04)
-    _run(policy, [(0.05, CUP), (0.05, CUP), (0.02, CUP), (0.02, 0.07), (0.02, CUP), (0.02, CUP), (0.06, CUP),
-                  (0.035, CUP), (0.06, OPEN)])  # fmt: skip
-    assert policy.phase == "released" and policy.release_height_m == pytest.approx(0.035)
-    assert policy.done_at is None  # 2.5 cm above the second release: not yet
+    _run(policy, [(0.02, CUP), (0.03, CUP), (0.02, 0.07), (0.02, CUP), (0.04, CUP), (0.06, OPEN)])
+    assert policy.phase == "released" and policy.release_height_m == pytest.approx(0.04)
+    assert policy.done_at is None  # 2 cm above the second release: not yet
     _run(policy, [(0.09, OPEN)])
     assert policy.phase == "done"
 
 
 def test_reset_runs_the_policy_again():
-    inner = _Widths([CLOSED, CLOSED, CLOSED, OPEN, OPEN, CLOSED])
+    inner = _Widths([CLOSED, OPEN, OPEN, CLOSED])
     policy = HoldAfterRelease(inner, withdraw_m=0.04)
-    _run(policy, [(0.02, CUP), (0.02, CUP), (0.05, CUP), (0.02, CUP), (0.07, OPEN)])
+    _run(policy, [(0.02, CUP), (0.02, CUP), (0.07, OPEN)])
     assert policy.phase == "done"
     policy.reset(1)
     assert policy.phase == "free" and policy.done_at is None and policy.hold is None and policy.finished_at is None
-    assert policy.peak_height_m is None
     policy.predict(_obs(0.0, 0.07, OPEN))
-    assert inner.calls.count("predict") == 6  # 5 before the hold (the last found it), 1 after the reset
+    assert inner.calls.count("predict") == 4  # 3 before the hold (the last found it), 1 after the reset
 
 
-@pytest.mark.parametrize(
-    "kwargs",
-    [
-        {"withdraw_m": 0.0},
-        {"withdraw_m": 0.04, "closed_below_m": 0.08},
-        {"withdraw_m": 0.04, "steady_m": -0.001},
-        {"withdraw_m": 0.04, "lowered_m": -0.01},
-    ],
-)
+@pytest.mark.parametrize("kwargs", [{"withdraw_m": 0.0}, {"withdraw_m": 0.04, "closed_below_m": 0.08}])
 def test_bad_settings_are_refused(kwargs):
     with pytest.raises(ConfigError, match="hold"):
         HoldAfterRelease(_Widths([]), **kwargs)
