@@ -158,10 +158,23 @@ def test_auto_augmentation_runs_the_transform_the_u_net_trained_with(tiny_ckpt, 
         load_model(write_umi_checkpoint(tmp_path / "s.ckpt", cfg, weights))
 
 
+SHIPPED = "policies/umi_diffusion/assets/cup_compact.ckpt"
+
+
 def test_the_shipped_checkpoint_runs_deterministic_by_default():
-    """Written before the key existed: recognised by its encoder's feature statistics, which only
-    training on cached (centre-crop) features sets."""
-    policy = UmiDiffusionPolicy(UmiDiffusionOptions(checkpoint="policies/umi_diffusion/assets/cup_compact.ckpt"))
+    policy = UmiDiffusionPolicy(UmiDiffusionOptions(checkpoint=SHIPPED))
+    assert policy.spec.unet_image_transform == "deterministic" and policy.augmentation == "deterministic"
+
+
+def test_a_frozen_encoder_file_written_before_the_key_is_recognised_by_its_feature_statistics(tmp_path):
+    """Files written before ``training.unet_image_transform`` existed (the checkpoints shipped
+    before, for one): their encoder's feature statistics, which only training on cached
+    (centre-crop) features sets, tell."""
+    raw = read_checkpoint(SHIPPED)
+    cfg = OmegaConf.create(raw.cfg_raw)
+    del cfg.training["unet_image_transform"]
+    old = write_umi_checkpoint(tmp_path / "old.ckpt", cfg, raw.state_dicts)
+    policy = UmiDiffusionPolicy(UmiDiffusionOptions(checkpoint=str(old)))
     assert policy.spec.unet_image_transform is None and policy.augmentation == "deterministic"
 
 
