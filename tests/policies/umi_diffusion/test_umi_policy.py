@@ -24,6 +24,7 @@ from policies.umi_diffusion.policy import UmiDiffusionPolicy
 from policies.umi_diffusion.spec import PolicySpec
 
 DT = 3 / 59.94
+SHIPPED = "policies/umi_diffusion/assets/cup_compact.ckpt"
 
 
 def _observations(n: int, seed: int = 0) -> list[Observation]:
@@ -156,9 +157,6 @@ def test_auto_augmentation_runs_the_transform_the_u_net_trained_with(tiny_ckpt, 
     cfg.training.unet_image_transform = "sharpen"
     with pytest.raises(CheckpointError, match=r"training.unet_image_transform is 'sharpen'; expected one of umi, "):
         load_model(write_umi_checkpoint(tmp_path / "s.ckpt", cfg, weights))
-
-
-SHIPPED = "policies/umi_diffusion/assets/cup_compact.ckpt"
 
 
 def test_the_shipped_checkpoint_runs_deterministic_by_default():
