@@ -38,8 +38,7 @@ from core.registry import default_registry
 from core.runtime.run import outcome, run_episodes
 from core.runtime.zero_shot import on_embodiment
 from embodiments.umi_gripper.geometry import PAD_HALF_WIDTH
-from tasks.cup_rearrangement.scene import handle_yaw
-from tasks.cup_rearrangement.task import HANDLE_TARGET_YAW
+from tasks.cup_rearrangement.scene import HANDLE_TARGET_YAW, handle_yaw
 
 CONFIG = "configs/cup_umi_diffusion.toml"
 #: physics steps between two samples of an episode's state

@@ -36,8 +36,7 @@ from core.umi import tcp_heading
 from policies.umi_diffusion.dataset import UmiDataset, make_sample, open_dataset
 from policies.umi_diffusion.loader import load_model
 from policies.umi_diffusion.spec import PolicySpec
-from tasks.cup_rearrangement.scene import handle_yaw
-from tasks.cup_rearrangement.task import HANDLE_TARGET_YAW
+from tasks.cup_rearrangement.scene import HANDLE_TARGET_YAW, handle_yaw
 
 #: the cup counts as carried this far above where it stood [m]
 LIFTED_M = 0.03

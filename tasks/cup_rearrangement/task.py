@@ -60,8 +60,6 @@ FIXED_MOUNT_X = -0.5
 LEGGED_STANDOFF = 0.13
 #: an object lower than this below the table top has fallen off [m]
 FALLEN_Z = -0.05
-#: the handle's target direction in the task frame [rad] (+y; defined in the scene module)
-HANDLE_TARGET_YAW = sc.HANDLE_TARGET_YAW
 
 
 class CupRearrangementTask(Task):
